@@ -1,0 +1,282 @@
+"""Scene: the run's input file (TOML), parsed and validated into frozen dataclasses.
+
+Units (as LF-DEM): length a (small radius), force F0 (repulsion amplitude), rate
+γ̇0 = F0/(6πη0a²), time 1/γ̇0, stress η0γ̇0 = F0/(6πa²). A physics block left out of the scene
+is not computed at all. Every key is declared once in SCHEMA with its type, default and range;
+anything else is an error that names the key and what is allowed.
+"""
+from __future__ import annotations
+
+import dataclasses
+import math
+import tomllib
+from dataclasses import dataclass
+from typing import Any
+
+REQUIRED = object()
+
+
+class SceneError(ValueError):
+    """Bad scene input; the message names the key and the allowed values."""
+
+
+@dataclass(frozen=True)
+class Key:
+    kind: type
+    default: Any
+    lo: float | None = None          # allowed range, lo_open/hi_open say if the end is excluded
+    hi: float | None = None
+    lo_open: bool = False
+    hi_open: bool = False
+    choices: tuple[str, ...] = ()
+    doc: str = ""
+
+    def allowed(self) -> str:
+        if self.choices:
+            return "one of " + ", ".join(repr(c) for c in self.choices)
+        lo = "-inf" if self.lo is None else repr(self.lo)
+        hi = "inf" if self.hi is None else repr(self.hi)
+        return f"{self.kind.__name__} in {'(' if self.lo_open or self.lo is None else '['}{lo}, " \
+               f"{hi}{')' if self.hi_open or self.hi is None else ']'}"
+
+
+SCHEMA: dict[str, dict[str, Key]] = {
+    "particles": {
+        "N": Key(int, 500, 2, 10_000_000, doc="number of particles"),
+        "radius_ratio": Key(float, 1.4, 1.0, 4.0, doc="large/small radius"),
+        "small_area_fraction": Key(float, 0.5, 0.0, 1.0, doc="share of φ carried by small ones"),
+        "phi": Key(float, 0.76, 0.0, 0.9, lo_open=True, hi_open=True, doc="area fraction"),
+        "seed": Key(int, 1, 0, 2**31 - 1, doc="random seed of the initial packing"),
+        "init_file": Key(str, "", doc="HDF5 run file or .npz (x, y, radius) to start from"),
+    },
+    "box": {"aspect": Key(float, 1.0, 0.1, 10.0, doc="Ly / Lx")},
+    "flow": {
+        "mode": Key(str, "stress", choices=("stress", "rate")),
+        "stress": Key(float, 100.0, 0.0, None, lo_open=True, doc="σ_xy target, η0γ̇0 units"),
+        "shear_rate": Key(float, 1.0, 0.0, None, lo_open=True, doc="γ̇ in rate mode, γ̇0 units"),
+    },
+    "run": {
+        "strain": Key(float, 2.0, 0.0, None, lo_open=True, doc="total strain"),
+        "disp_max": Key(float, 2e-3, 0.0, 0.1, lo_open=True,
+                        doc="largest non-affine (or sliding) displacement per step, in a"),
+        "integrator": Key(str, "euler", choices=("euler", "midpoint")),
+        "snapshot_every": Key(float, 0.1, 0.0, None, lo_open=True, doc="strain between snapshots"),
+        "timeseries_every": Key(int, 1, 1, None, doc="steps between time-series rows"),
+        "checkpoint_every": Key(float, 0.5, 0.0, None, lo_open=True, doc="strain between checkpoints"),
+        "max_steps": Key(int, 0, 0, None, doc="stop after this many steps (0: no limit)"),
+        "skin": Key(float, 0.3, 0.0, 2.0, lo_open=True, doc="neighbour-list skin, in a"),
+        "progress_every": Key(float, 10.0, 0.0, None, doc="seconds between progress lines"),
+    },
+    "solver": {
+        "options": Key(str, "", doc="PETSc options, e.g. '-ksp_type cg -pc_type icc'"),
+    },
+    "lubrication": {
+        "model": Key(str, "tangential", choices=("none", "normal", "tangential")),
+        "delta": Key(float, 1e-3, 0.0, 1.0, lo_open=True, doc="gap regularisation δ (ξ+δ)"),
+        "cutoff": Key(float, 0.5, 0.0, 5.0, lo_open=True, doc="outer cutoff ξ_max"),
+    },
+    "contact": {
+        "kn": Key(float, 1e4, 0.0, None, lo_open=True, doc="normal stiffness, F0/a"),
+        "kt": Key(float, 0.0, 0.0, None, doc="tangential stiffness, F0/a (0: kn/2)"),
+        "mu": Key(float, 1.0, 0.0, None, doc="Coulomb friction coefficient (0: frictionless)"),
+        "relaxation_time": Key(float, 1e-3, 0.0, None,
+                               doc="normal dashpot: coefficient kn·τ, τ in 1/γ̇0"),
+    },
+    "repulsion": {
+        "F0": Key(float, 1.0, 0.0, None, doc="amplitude, F0 units (1 defines the unit)"),
+        "length": Key(float, 0.05, 0.0, None, lo_open=True, doc="decay length λ, in a"),
+    },
+}
+OPTIONAL_BLOCKS = ("lubrication", "contact", "repulsion")
+
+DEFAULT_SCENE = """\
+# Built-in default scene: N=500, φ=0.76, σ=100 (LF-DEM's -s 100r), μ=1.
+[particles]
+N = 500
+phi = 0.76
+seed = 1
+[box]
+aspect = 1.0
+[flow]
+mode = "stress"
+stress = 100.0
+[run]
+strain = 1.0
+snapshot_every = 0.1
+[lubrication]
+model = "tangential"
+[contact]
+kn = 1e4
+mu = 1.0
+[repulsion]
+F0 = 1.0
+length = 0.05
+"""
+
+
+def _block_class(name: str):
+    fields = [(k, spec.kind) for k, spec in SCHEMA[name].items()]
+    return dataclasses.make_dataclass(name.capitalize(), fields, frozen=True)
+
+
+BLOCKS = {name: _block_class(name) for name in SCHEMA}
+
+
+@dataclass(frozen=True)
+class Scene:
+    """A validated scene. Optional physics blocks are None when the scene leaves them out."""
+    particles: Any
+    box: Any
+    flow: Any
+    run: Any
+    solver: Any
+    lubrication: Any
+    contact: Any
+    repulsion: Any
+    text: str
+
+    def flat(self) -> dict[str, Any]:
+        """Every resolved key as 'block.key' -> value (absent blocks omitted)."""
+        out = {}
+        for name in SCHEMA:
+            blk = getattr(self, name)
+            if blk is not None:
+                for k, v in dataclasses.asdict(blk).items():
+                    out[f"{name}.{k}"] = v
+        return out
+
+    def box_lengths(self) -> tuple[float, float]:
+        """Lx, Ly from N, φ, the radius ratio and the area split (box area = Σ π a²/φ)."""
+        p = self.particles
+        area = particle_area(p.N, p.radius_ratio, p.small_area_fraction) / p.phi
+        lx = math.sqrt(area / self.box.aspect)
+        return lx, area / lx
+
+
+def species_counts(n: int, ratio: float, small_share: float) -> tuple[int, int]:
+    """Numbers of small and large particles giving the requested split of particle area."""
+    if small_share >= 1.0:
+        return n, 0
+    # n_s / n_l = (share / (1-share)) * ratio²  (equal area fractions: n_s = ratio² n_l)
+    w = small_share * ratio**2 / (small_share * ratio**2 + (1.0 - small_share))
+    n_small = int(round(n * w))
+    return n_small, n - n_small
+
+
+def particle_area(n: int, ratio: float, small_share: float) -> float:
+    ns, nl = species_counts(n, ratio, small_share)
+    return math.pi * (ns + nl * ratio**2)
+
+
+def _check(block: str, key: str, spec: Key, value: Any) -> Any:
+    where = f"{block}.{key}"
+    if spec.kind is float and isinstance(value, int) and not isinstance(value, bool):
+        value = float(value)
+    if not isinstance(value, spec.kind) or isinstance(value, bool):
+        raise SceneError(f"{where} = {value!r}: expected {spec.allowed()}")
+    if spec.choices and value not in spec.choices:
+        raise SceneError(f"{where} = {value!r}: expected {spec.allowed()}")
+    if spec.kind in (int, float):
+        if isinstance(value, float) and not math.isfinite(value):
+            raise SceneError(f"{where} = {value!r}: expected {spec.allowed()}")
+        bad_lo = spec.lo is not None and (value < spec.lo or (spec.lo_open and value == spec.lo))
+        bad_hi = spec.hi is not None and (value > spec.hi or (spec.hi_open and value == spec.hi))
+        if bad_lo or bad_hi:
+            raise SceneError(f"{where} = {value!r}: out of range, expected {spec.allowed()}")
+    return value
+
+
+def parse_value(text: str) -> Any:
+    """A --set value: TOML syntax (1e3, "euler", true), bare words taken as strings."""
+    try:
+        return tomllib.loads(f"v = {text}")["v"]
+    except tomllib.TOMLDecodeError:
+        return text
+
+
+def load(text: str | None = None, overrides: list[str] | None = None) -> Scene:
+    """Parse and validate a scene (TOML text; None for the built-in default).
+    `overrides` are 'block.key=value' strings applied on top, validated the same way."""
+    text = DEFAULT_SCENE if text is None else text
+    try:
+        raw = tomllib.loads(text)
+    except tomllib.TOMLDecodeError as exc:
+        raise SceneError(f"scene is not valid TOML: {exc}") from None
+    for item in overrides or []:
+        if "=" not in item or "." not in item.split("=", 1)[0]:
+            raise SceneError(f"--set {item!r}: expected block.key=value")
+        path, value = item.split("=", 1)
+        block, key = path.strip().split(".", 1)
+        if block not in SCHEMA:
+            raise SceneError(f"--set {item!r}: unknown block {block!r}; blocks: {', '.join(SCHEMA)}")
+        raw.setdefault(block, {})[key.strip()] = parse_value(value.strip())
+    for block in raw:
+        if block not in SCHEMA:
+            raise SceneError(f"unknown block [{block}]; allowed: {', '.join(SCHEMA)}")
+        if not isinstance(raw[block], dict):
+            raise SceneError(f"[{block}] must be a table")
+    blocks = {}
+    for name, keys in SCHEMA.items():
+        given = raw.get(name)
+        if given is None and name in OPTIONAL_BLOCKS:
+            blocks[name] = None
+            continue
+        given = given or {}
+        for k in given:
+            if k not in keys:
+                raise SceneError(f"unknown key {name}.{k}; allowed: {', '.join(keys)}")
+        values = {}
+        for k, spec in keys.items():
+            if k not in given and spec.default is REQUIRED:
+                raise SceneError(f"missing {name}.{k}: expected {spec.allowed()}")
+            values[k] = _check(name, k, spec, given.get(k, spec.default))
+        blocks[name] = BLOCKS[name](**values)
+    if blocks["lubrication"] is not None and blocks["lubrication"].model == "none":
+        blocks["lubrication"] = None
+    scene = Scene(text=_dump(raw), **blocks)
+    _check_consistency(scene)
+    return scene
+
+
+def _check_consistency(scene: Scene) -> None:
+    p = scene.particles
+    ns, nl = species_counts(p.N, p.radius_ratio, p.small_area_fraction)
+    if min(ns, nl) == 0 and 0.0 < p.small_area_fraction < 1.0:
+        raise SceneError(f"particles.N = {p.N}: too few for two species at "
+                         f"small_area_fraction = {p.small_area_fraction}")
+    lx, ly = scene.box_lengths()
+    reach = interaction_range(scene) + scene.run.skin
+    if min(lx, ly) < 2.0 * reach + 1e-9:
+        need = 2.0 * reach
+        raise SceneError(f"particles.N = {p.N}: box {lx:.2f} x {ly:.2f} is smaller than twice the "
+                         f"interaction range plus skin ({need:.2f}); increase N or change box.aspect")
+
+
+def interaction_range(scene: Scene) -> float:
+    """Largest centre distance at which any enabled pair term acts (lubrication cutoff, or a
+    repulsion range of 10 λ where exp(-10) ≈ 5e-5), plus the contact distance, for two large
+    particles."""
+    amax = scene.particles.radius_ratio
+    gap = 0.0
+    if scene.lubrication is not None:
+        gap = max(gap, scene.lubrication.cutoff * amax)   # ξ = 2h/(ai+aj) < cutoff
+    if scene.repulsion is not None:
+        gap = max(gap, 10.0 * scene.repulsion.length)
+    return 2.0 * amax + gap
+
+
+def _dump(raw: dict[str, dict[str, Any]]) -> str:
+    lines = []
+    for block, keys in raw.items():
+        lines.append(f"[{block}]")
+        for k, v in keys.items():
+            lines.append(f"{k} = {_toml(v)}")
+    return "\n".join(lines) + "\n"
+
+
+def _toml(v: Any) -> str:
+    if isinstance(v, bool):
+        return "true" if v else "false"
+    if isinstance(v, str):
+        return '"' + v.replace("\\", "\\\\").replace('"', '\\"') + '"'
+    return repr(v)

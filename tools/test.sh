@@ -1,0 +1,16 @@
+#!/usr/bin/env bash
+# The test command: serial suite, then the two-rank suite under mpirun -n 2. Extra arguments go to
+# pytest (e.g. `-m slow` for the slow validation set). Exits non-zero when any test fails.
+set -euo pipefail
+here=$(cd "$(dirname "$0")/.." && pwd)
+bash "$here/tools/setup.sh"
+py="$here/.venv/bin/python"
+export OMP_NUM_THREADS=1 OPENBLAS_NUM_THREADS=1 NUMBA_NUM_THREADS=1
+export NUMBA_CACHE_DIR="${NUMBA_CACHE_DIR:-$here/.venv/numba-cache}"
+mpiflags="--oversubscribe"
+[ "$(id -u)" -eq 0 ] && export OMPI_ALLOW_RUN_AS_ROOT=1 OMPI_ALLOW_RUN_AS_ROOT_CONFIRM=1
+cd "$here"
+echo "== serial suite"
+"$py" -m pytest tests/unit "$@"
+echo "== two-rank suite (mpirun -n 2)"
+mpirun -n 2 $mpiflags "$py" -m mpi4py -m pytest tests/mpi "$@"
