@@ -99,7 +99,7 @@ def decompose(n: int, a: np.ndarray, b: np.ndarray, bonds: np.ndarray
     local[keep] = np.arange(keep.size)
     k, lab, free = game.play(keep.size, local[a[ea]], local[b[ea]], bonds[ea])
     label[keep] = lab
-    return label, indep + int(k), free_pruned + int(free.sum())
+    return label, indep + int(k), free_pruned + int(free)
 
 
 def finish(n: int, a: np.ndarray, b: np.ndarray, bonds: np.ndarray, raw: np.ndarray,

@@ -117,13 +117,14 @@ def _uf_find(uf: np.ndarray, a: int) -> int:
 
 
 @njit(cache=True)
-def _move_pebble(u: int, y: int, out: np.ndarray, outdeg: np.ndarray, parent: np.ndarray) -> None:
+def _move_pebble(u: int, y: int, out: np.ndarray, outdeg: np.ndarray, parent: np.ndarray,
+                 uf: np.ndarray) -> None:
     """Reverse the search path u -> ... -> y so that y's free pebble ends on u."""
     z = y
     while z != u:
         p = parent[z]
-        for k in range(outdeg[p]):  # remove p -> z
-            if out[p, k] == z:
+        for k in range(outdeg[p]):  # remove p -> z (stored heads may be merged bodies)
+            if _uf_find(uf, out[p, k]) == z:
                 outdeg[p] -= 1
                 out[p, k] = out[p, outdeg[p]]
                 break
@@ -134,8 +135,8 @@ def _move_pebble(u: int, y: int, out: np.ndarray, outdeg: np.ndarray, parent: np
 
 @njit(cache=True)
 def _find_pebble(u: int, blocked: int, out: np.ndarray, outdeg: np.ndarray, mark: np.ndarray,
-                 stamp: int, parent: np.ndarray, queue: np.ndarray) -> bool:
-    """Bring one free pebble to u from a vertex reachable from u (not through `blocked`)."""
+                 stamp: int, parent: np.ndarray, queue: np.ndarray, uf: np.ndarray) -> bool:
+    """Bring one free pebble to body u from a body reachable from u (not through `blocked`)."""
     mark[u] = stamp
     if blocked >= 0:
         mark[blocked] = stamp
@@ -146,13 +147,13 @@ def _find_pebble(u: int, blocked: int, out: np.ndarray, outdeg: np.ndarray, mark
         x = queue[head]
         head += 1
         for k in range(outdeg[x]):
-            y = out[x, k]
+            y = _uf_find(uf, out[x, k])
             if mark[y] == stamp:
                 continue
             mark[y] = stamp
             parent[y] = x
             if outdeg[y] < 3:
-                _move_pebble(u, y, out, outdeg, parent)
+                _move_pebble(u, y, out, outdeg, parent, uf)
                 return True
             queue[tail] = y
             tail += 1
@@ -160,74 +161,105 @@ def _find_pebble(u: int, blocked: int, out: np.ndarray, outdeg: np.ndarray, mark
 
 
 @njit(cache=True)
-def play(n: int, ei: np.ndarray, ej: np.ndarray, mult: np.ndarray) -> tuple[int, np.ndarray, np.ndarray]:
+def play(n: int, ei: np.ndarray, ej: np.ndarray, mult: np.ndarray) -> tuple[int, np.ndarray, int]:
     """Run the (3,3) game and decompose into rigid clusters.
 
     ei, ej: (m,) int64 vertex ids in [0, n), ei != ej, each pair once; mult: (m,) 1 or 2 bonds.
-    Returns (n_independent, label (n,) int64 with -1 for vertices in no cluster of >= 2,
-    free (n,) int64 free pebbles per vertex at the end of the game).
+    Returns (n_independent, label (n,) int64 with -1 for vertices in no cluster of >= 2
+    particles, free pebbles left at the end of the game).
     """
     out = np.full((n, 3), -1, np.int64)
     outdeg = np.zeros(n, np.int64)
     mark = np.zeros(n, np.int64)
     parent = np.zeros(n, np.int64)
     queue = np.empty(n, np.int64)
-    uf = np.arange(n)  # union-find of sets already known to be mutually rigid
+    uf = np.arange(n)
+    weight = np.ones(n, np.int64)
+    n_indep, stamp = _game(ei, ej, mult, out, outdeg, mark, parent, queue, uf, weight)
+    root = np.empty(n, np.int64)
+    free = 0
+    for v in range(n):
+        root[v] = _uf_find(uf, v)
+        if root[v] == v:
+            free += 3 - outdeg[v]
+    for v in range(n):  # normalise heads to bodies; merged vertices keep no edges
+        if root[v] == v:
+            for k in range(outdeg[v]):
+                out[v, k] = root[out[v, k]]
+        else:
+            outdeg[v] = 0
+    keep = np.flatnonzero(root[ei] != root[ej])
+    body_label = _decompose(n, root[ei[keep]], root[ej[keep]], out, outdeg, mark, stamp,
+                            parent, queue, root, weight)
+    return n_indep, body_label[root], free
+
+
+@njit(cache=True)
+def _game(ei: np.ndarray, ej: np.ndarray, mult: np.ndarray, out: np.ndarray,
+          outdeg: np.ndarray, mark: np.ndarray, parent: np.ndarray, queue: np.ndarray,
+          uf: np.ndarray, weight: np.ndarray) -> tuple[int, int]:
+    """Insert every bond; returns (n_independent, last search stamp).
+
+    A redundant bond proves that the closed set reachable from its ends is rigid; that set is
+    contracted into one body (union-find `uf`, root keeps 3 free pebbles, no out-edges), which
+    is exact for the (3,3) count and makes later searches through it O(1).
+    """
     stamp = 0
     n_indep = 0
     for e in range(ei.shape[0]):
-        u = ei[e]
-        v = ej[e]
         for _ in range(mult[e]):
-            if _uf_find(uf, u) == _uf_find(uf, v):
-                continue  # both ends in one rigid set: redundant
+            u = _uf_find(uf, ei[e])
+            v = _uf_find(uf, ej[e])
+            if u == v:
+                continue  # both ends in one rigid body: redundant
             while outdeg[u] > 0:
                 stamp += 1
-                if not _find_pebble(u, v, out, outdeg, mark, stamp, parent, queue):
+                if not _find_pebble(u, v, out, outdeg, mark, stamp, parent, queue, uf):
                     break
             while 6 - outdeg[u] - outdeg[v] < 4 and outdeg[v] > 0:
                 stamp += 1
-                if not _find_pebble(v, u, out, outdeg, mark, stamp, parent, queue):
+                if not _find_pebble(v, u, out, outdeg, mark, stamp, parent, queue, uf):
                     break
             if 6 - outdeg[u] - outdeg[v] >= 4:
                 a, b = (u, v) if outdeg[u] < 3 else (v, u)
                 out[a, outdeg[a]] = b
                 outdeg[a] += 1
                 n_indep += 1
-            else:
-                # redundant: reach({u, v}) is closed and holds only 3 pebbles -> rigid set
-                stamp += 1
-                mark[u] = stamp
-                mark[v] = stamp
-                queue[0] = u
-                queue[1] = v
-                head = 0
-                tail = 2
-                while head < tail:
-                    x = queue[head]
-                    head += 1
-                    for k in range(outdeg[x]):
-                        y = out[x, k]
-                        if mark[y] != stamp:
-                            mark[y] = stamp
-                            queue[tail] = y
-                            tail += 1
-                root = _uf_find(uf, u)
-                for k in range(tail):
-                    r = _uf_find(uf, queue[k])
-                    if r != root:
-                        uf[r] = root
-    free = 3 - outdeg
-    label = _decompose(n, ei, ej, out, outdeg, mark, stamp, parent, queue)
-    return n_indep, label, free
+                continue
+            # redundant: reach({u, v}) is closed and holds only 3 pebbles -> one rigid body
+            stamp += 1
+            mark[u] = stamp
+            mark[v] = stamp
+            queue[0] = u
+            queue[1] = v
+            head = 0
+            tail = 2
+            while head < tail:
+                x = queue[head]
+                head += 1
+                for k in range(outdeg[x]):
+                    y = _uf_find(uf, out[x, k])
+                    if mark[y] != stamp:
+                        mark[y] = stamp
+                        queue[tail] = y
+                        tail += 1
+            for k in range(tail):
+                s = queue[k]
+                outdeg[s] = 0
+                if s != u:
+                    uf[s] = u
+                    weight[u] += weight[s]
+    return n_indep, stamp
 
 
 @njit(cache=True)
 def _decompose(n: int, ei: np.ndarray, ej: np.ndarray, out: np.ndarray, outdeg: np.ndarray,
-               mark: np.ndarray, stamp: int, parent: np.ndarray, queue: np.ndarray) -> np.ndarray:
-    """Rigid clusters after the game: label (n,) int64, -1 outside clusters of >= 2.
+               mark: np.ndarray, stamp: int, parent: np.ndarray, queue: np.ndarray,
+               root: np.ndarray, weight: np.ndarray) -> np.ndarray:
+    """Rigid clusters of the bodies after the game: label (n,) int64 per body (root vertex),
+    -1 when its cluster holds fewer than 2 particles (weight = particles per body).
 
-    For each unlabelled vertex u: gather 3 pebbles on u and pin them. A vertex w is rigid with u
+    For each unlabelled body u: gather 3 pebbles on u and pin them. A body w is rigid with u
     iff w cannot reach a free pebble other than u's. The cluster is connected, so it is grown
     over contact neighbours; each test is a BFS that stops at known members of the cluster.
     """
@@ -239,17 +271,18 @@ def _decompose(n: int, ei: np.ndarray, ej: np.ndarray, out: np.ndarray, outdeg: 
     ut = 0
     count = 0
     for u in range(n):
-        if done[u] or start[u + 1] == start[u]:
+        if done[u] or root[u] != u:
             continue
         while outdeg[u] > 0:
             stamp += 1
-            if not _find_pebble(u, -1, out, outdeg, mark, stamp, parent, queue):
+            if not _find_pebble(u, -1, out, outdeg, mark, stamp, parent, queue, root):
                 break  # cannot happen for a sparse graph (closed sets hold >= 3 pebbles)
         ut += 1
         tag[u] = ut
         grow[0] = u
         gh = 0
         gt = 1
+        members = weight[u]
         while gh < gt:
             x = grow[gh]
             gh += 1
@@ -260,7 +293,7 @@ def _decompose(n: int, ei: np.ndarray, ej: np.ndarray, out: np.ndarray, outdeg: 
                 if done[w] or outdeg[w] < 3:
                     tag[w] = -ut
                     continue
-                # BFS from w: does it reach a free pebble (not u's) or a vertex outside?
+                # BFS from w: does it reach a free pebble (not u's) or a finished body?
                 stamp += 1
                 mark[w] = stamp
                 queue[0] = w
@@ -290,8 +323,9 @@ def _decompose(n: int, ei: np.ndarray, ej: np.ndarray, out: np.ndarray, outdeg: 
                         tag[queue[k]] = ut
                         grow[gt] = queue[k]
                         gt += 1
+                        members += weight[queue[k]]
         done[u] = True
-        if gt >= 2:
+        if members >= 2:
             for k in range(gt):
                 label[grow[k]] = count
                 done[grow[k]] = True

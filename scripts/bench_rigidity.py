@@ -1,0 +1,173 @@
+"""Benchmark the rigid-cluster analysis: milliseconds per snapshot against N.
+
+Without --run, contact networks are generated (docs/rigidity.md, "Benchmark"): a bidisperse
+disk packing (radii 1 and 1.4, equal numbers) at area fraction --phi in a periodic square box,
+relaxed by repeated pairwise overlap removal; the --z * N / 2 pairs with the smallest gaps are
+the contacts, each one sliding with probability --sliding. With --run RUN.h5, the contact
+networks of that run file's snapshots are used instead.
+
+    python scripts/bench_rigidity.py [--sizes 750 1000 ...] [--repeats 5] [--run RUN.h5 ...]
+"""
+from __future__ import annotations
+
+import argparse
+import os
+import time
+
+import numpy as np
+from numba import njit
+
+from hpc_lfdem.rigidity import rigid_clusters
+from hpc_lfdem.rigidity.clusters import bonds_from_state
+
+
+@njit(cache=True)
+def _cells(pos, L, nc):
+    n = pos.shape[0]
+    cell = np.empty(n, np.int64)
+    for p in range(n):
+        cx = int(pos[p, 0] / L * nc) % nc
+        cy = int(pos[p, 1] / L * nc) % nc
+        cell[p] = cx * nc + cy
+    order = np.argsort(cell)
+    start = np.zeros(nc * nc + 1, np.int64)
+    for p in range(n):
+        start[cell[p] + 1] += 1
+    for c in range(nc * nc):
+        start[c + 1] += start[c]
+    return order, start
+
+
+@njit(cache=True)
+def _pairs(pos, rad, L, nc, cutoff):
+    """All pairs with gap < cutoff (minimum image): (i, j, gap)."""
+    order, start = _cells(pos, L, nc)
+    out_i = []
+    out_j = []
+    out_h = []
+    for cx in range(nc):
+        for cy in range(nc):
+            c = cx * nc + cy
+            for ox in range(-1, 2):
+                for oy in range(-1, 2):
+                    d = ((cx + ox) % nc) * nc + (cy + oy) % nc
+                    for a in range(start[c], start[c + 1]):
+                        p = order[a]
+                        for b in range(start[d], start[d + 1]):
+                            q = order[b]
+                            if q <= p:
+                                continue
+                            dx = pos[q, 0] - pos[p, 0]
+                            dy = pos[q, 1] - pos[p, 1]
+                            dx -= L * np.floor(dx / L + 0.5)
+                            dy -= L * np.floor(dy / L + 0.5)
+                            h = np.sqrt(dx * dx + dy * dy) - rad[p] - rad[q]
+                            if h < cutoff:
+                                out_i.append(p)
+                                out_j.append(q)
+                                out_h.append(h)
+    return np.array(out_i), np.array(out_j), np.array(out_h)
+
+
+@njit(cache=True)
+def _relax(pos, rad, L, nc, sweeps):
+    for _ in range(sweeps):
+        i, j, h = _pairs(pos, rad, L, nc, 0.0)
+        for k in range(i.shape[0]):
+            p, q = i[k], j[k]
+            dx = pos[q, 0] - pos[p, 0]
+            dy = pos[q, 1] - pos[p, 1]
+            dx -= L * np.floor(dx / L + 0.5)
+            dy -= L * np.floor(dy / L + 0.5)
+            r = np.sqrt(dx * dx + dy * dy) + 1e-12
+            s = -0.5 * h[k] / r
+            pos[p, 0] -= s * dx
+            pos[p, 1] -= s * dy
+            pos[q, 0] += s * dx
+            pos[q, 1] += s * dy
+        pos %= L
+
+
+def make_network(n: int, phi: float, z: float, sliding: float, seed: int):
+    """(i, j, sliding) (M,) of a generated dense packing of n disks, M = z n / 2."""
+    rng = np.random.default_rng(seed)
+    rad = np.where(np.arange(n) % 2 == 0, 1.0, 1.4)
+    L = np.sqrt(np.pi * (rad**2).sum() / phi)
+    nc = max(3, int(L / 3.0))
+    pos = rng.uniform(0, L, (n, 2))
+    _relax(pos, rad, L, nc, 60)
+    i, j, h = _pairs(pos, rad, L, nc, 0.5)
+    take = np.argsort(h)[: int(z * n / 2)]
+    perm = rng.permutation(n)  # ids carry no spatial order, as in a sheared run
+    return perm[i[take]], perm[j[take]], rng.random(take.size) < sliding
+
+
+def networks_from_runs(paths):
+    import h5py
+
+    for path in paths:
+        with h5py.File(path, "r") as f:
+            for name in sorted(f["snapshots"]):
+                g = f["snapshots"][name]
+                state = g["contact_state"][()]
+                yield (g["position"].shape[0], g["contact_i"][()], g["contact_j"][()],
+                       bonds_from_state(state))
+
+
+def time_one(n, i, j, sliding=None, bonds=None, repeats=5):
+    times = []
+    for _ in range(repeats):
+        t0 = time.perf_counter()
+        r = rigid_clusters(n, i, j, sliding, bonds=bonds)
+        times.append(time.perf_counter() - t0)
+    return 1e3 * float(np.median(times)), r
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--sizes", type=int, nargs="+", default=[750, 1000, 2000, 4000, 8000])
+    ap.add_argument("--repeats", type=int, default=5)
+    ap.add_argument("--seeds", type=int, default=3, help="generated networks per size")
+    ap.add_argument("--phi", type=float, default=0.79)
+    ap.add_argument("--z", type=float, default=4.0, help="contacts per particle")
+    ap.add_argument("--sliding", type=float, default=0.3)
+    ap.add_argument("--run", nargs="+", help="run files whose snapshots to time instead")
+    ap.add_argument("--out", default="bench_results/rigidity.txt")
+    args = ap.parse_args(argv)
+    rigid_clusters(3, [0, 1, 0], [1, 2, 2], [False] * 3)  # compile / load cache
+    lines = [f"# rigid_clusters, median of {args.repeats} repeats, one core",
+             f"{'N':>6} {'M':>7} {'ms':>9} {'ms/1000N':>9} {'largest':>8} {'m_rig':>6} "
+             f"{'n_red':>6}"]
+    rows = []
+    if args.run:
+        for n, i, j, bonds in networks_from_runs(args.run):
+            ms, r = time_one(n, i, j, bonds=bonds, repeats=args.repeats)
+            rows.append((n, i.size, ms, r))
+    else:
+        lines[0] += (f"; generated: phi={args.phi} z={args.z} sliding={args.sliding}, "
+                     f"median over {args.seeds} networks")
+        for n in args.sizes:
+            per = []
+            for s in range(args.seeds):
+                i, j, sl = make_network(n, args.phi, args.z, args.sliding, seed=s)
+                per.append((n, i.size) + time_one(n, i, j, sl, repeats=args.repeats))
+            per.sort(key=lambda t: t[2])
+            rows.append(per[len(per) // 2])
+    for n, m, ms, r in rows:
+        lines.append(f"{n:>6} {m:>7} {ms:>9.2f} {ms / n * 1000:>9.2f} {r.largest:>8} "
+                     f"{r.m_rig:>6.3f} {r.n_redundant:>6}")
+    if len(rows) >= 2 and not args.run:
+        ns = np.array([t[0] for t in rows], float)
+        ms = np.array([t[2] for t in rows])
+        slope = np.polyfit(np.log(ns), np.log(ms), 1)[0]
+        lines.append(f"# scaling: time ~ N^{slope:.2f}")
+    text = "\n".join(lines)
+    print(text)
+    os.makedirs(os.path.dirname(args.out) or ".", exist_ok=True)
+    with open(args.out, "w") as f:
+        f.write(text + "\n")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
