@@ -15,91 +15,10 @@ import os
 import time
 
 import numpy as np
-from numba import njit
 
 from hpc_lfdem.rigidity import rigid_clusters
 from hpc_lfdem.rigidity.clusters import bonds_from_state
-
-
-@njit(cache=True)
-def _cells(pos, L, nc):
-    n = pos.shape[0]
-    cell = np.empty(n, np.int64)
-    for p in range(n):
-        cx = int(pos[p, 0] / L * nc) % nc
-        cy = int(pos[p, 1] / L * nc) % nc
-        cell[p] = cx * nc + cy
-    order = np.argsort(cell)
-    start = np.zeros(nc * nc + 1, np.int64)
-    for p in range(n):
-        start[cell[p] + 1] += 1
-    for c in range(nc * nc):
-        start[c + 1] += start[c]
-    return order, start
-
-
-@njit(cache=True)
-def _pairs(pos, rad, L, nc, cutoff):
-    """All pairs with gap < cutoff (minimum image): (i, j, gap)."""
-    order, start = _cells(pos, L, nc)
-    out_i = []
-    out_j = []
-    out_h = []
-    for cx in range(nc):
-        for cy in range(nc):
-            c = cx * nc + cy
-            for ox in range(-1, 2):
-                for oy in range(-1, 2):
-                    d = ((cx + ox) % nc) * nc + (cy + oy) % nc
-                    for a in range(start[c], start[c + 1]):
-                        p = order[a]
-                        for b in range(start[d], start[d + 1]):
-                            q = order[b]
-                            if q <= p:
-                                continue
-                            dx = pos[q, 0] - pos[p, 0]
-                            dy = pos[q, 1] - pos[p, 1]
-                            dx -= L * np.floor(dx / L + 0.5)
-                            dy -= L * np.floor(dy / L + 0.5)
-                            h = np.sqrt(dx * dx + dy * dy) - rad[p] - rad[q]
-                            if h < cutoff:
-                                out_i.append(p)
-                                out_j.append(q)
-                                out_h.append(h)
-    return np.array(out_i), np.array(out_j), np.array(out_h)
-
-
-@njit(cache=True)
-def _relax(pos, rad, L, nc, sweeps):
-    for _ in range(sweeps):
-        i, j, h = _pairs(pos, rad, L, nc, 0.0)
-        for k in range(i.shape[0]):
-            p, q = i[k], j[k]
-            dx = pos[q, 0] - pos[p, 0]
-            dy = pos[q, 1] - pos[p, 1]
-            dx -= L * np.floor(dx / L + 0.5)
-            dy -= L * np.floor(dy / L + 0.5)
-            r = np.sqrt(dx * dx + dy * dy) + 1e-12
-            s = -0.5 * h[k] / r
-            pos[p, 0] -= s * dx
-            pos[p, 1] -= s * dy
-            pos[q, 0] += s * dx
-            pos[q, 1] += s * dy
-        pos %= L
-
-
-def make_network(n: int, phi: float, z: float, sliding: float, seed: int):
-    """(i, j, sliding) (M,) of a generated dense packing of n disks, M = z n / 2."""
-    rng = np.random.default_rng(seed)
-    rad = np.where(np.arange(n) % 2 == 0, 1.0, 1.4)
-    L = np.sqrt(np.pi * (rad**2).sum() / phi)
-    nc = max(3, int(L / 3.0))
-    pos = rng.uniform(0, L, (n, 2))
-    _relax(pos, rad, L, nc, 60)
-    i, j, h = _pairs(pos, rad, L, nc, 0.5)
-    take = np.argsort(h)[: int(z * n / 2)]
-    perm = rng.permutation(n)  # ids carry no spatial order, as in a sheared run
-    return perm[i[take]], perm[j[take]], rng.random(take.size) < sliding
+from hpc_lfdem.rigidity.synthetic import packing_network
 
 
 def networks_from_runs(paths):
@@ -149,7 +68,7 @@ def main(argv=None) -> int:
         for n in args.sizes:
             per = []
             for s in range(args.seeds):
-                i, j, sl = make_network(n, args.phi, args.z, args.sliding, seed=s)
+                i, j, sl = packing_network(n, args.phi, args.z, args.sliding, seed=s)
                 per.append((n, i.size) + time_one(n, i, j, sl, repeats=args.repeats))
             per.sort(key=lambda t: t[2])
             rows.append(per[len(per) // 2])

@@ -108,3 +108,16 @@ def test_random_networks_match_linear_algebra(seed):
         assert res.n_redundant == sum(bonds.values()) - rank
         assert res.n_free_pebbles == 3 * n - rank
         assert game_clusters(res) == clusters
+
+
+@pytest.mark.parametrize("z", [3.2, 3.6, 4.2])
+def test_packing_networks_match_linear_algebra(z):
+    # dense packings near the rigidity threshold (z ~ 3.5 at 30% sliding) with N = 120
+    from hpc_lfdem.rigidity.synthetic import packing_network
+
+    rng = np.random.default_rng(int(10 * z))
+    i, j, sliding = packing_network(120, 0.79, z, 0.3, seed=int(10 * z))
+    res = rigid_clusters(120, i, j, sliding)
+    rank, clusters = linalg_answer(120, i, j, np.where(sliding, 1, 2), rng)
+    assert res.n_independent == rank
+    assert game_clusters(res) == clusters

@@ -1,0 +1,94 @@
+"""`rigidity` subcommand round trips: a synthetic run file and a synthetic LF-DEM int file."""
+import argparse
+
+import h5py
+import numpy as np
+
+from hpc_lfdem.rigidity import cli, rigid_clusters
+from hpc_lfdem.rigidity.clusters import bonds_from_state
+from hpc_lfdem.rigidity.synthetic import triangular_lattice, write_run_file
+
+
+def parse(argv):
+    ap = argparse.ArgumentParser()
+    cli.add_parser(ap.add_subparsers())
+    return ap.parse_args(argv)
+
+
+def snapshots():
+    pos, i, j, Lx, Ly = triangular_lattice(6, 6)
+    rng = np.random.default_rng(7)
+    full = dict(position=pos, contact_i=i, contact_j=j, contact_state=np.full(i.size, 2))
+    keep = rng.random(i.size) < 0.6
+    thin = dict(position=pos, contact_i=i[keep], contact_j=j[keep],
+                contact_state=rng.choice([1, 2, 3], keep.sum(), p=[0.1, 0.6, 0.3]))
+    empty = dict(position=pos, contact_i=i[:0], contact_j=j[:0], contact_state=i[:0])
+    return [full, thin, empty], Lx, Ly
+
+
+def test_run_file_round_trip(tmp_path):
+    snaps, Lx, Ly = snapshots()
+    path = str(tmp_path / "run.h5")
+    write_run_file(path, snaps, Lx, Ly)
+    for _ in range(2):  # second run replaces the first
+        assert cli.run(parse(["rigidity", path])) == 0
+    with h5py.File(path, "r") as f:
+        assert sorted(f.keys()) == ["box", "rigidity", "snapshots"]  # no temp group left
+        r = f["rigidity"]
+        # full lattice, all non-sliding: one cluster of all 36 particles wrapping the box
+        g = r["000000"]
+        assert g.attrs["n_clusters"] == 1 and g.attrs["largest"] == 36 and g.attrs["spans"] == 1
+        assert g.attrs["m_rig"] == 1.0 and g.attrs["n_independent"] == 3 * 36 - 3
+        # thinned snapshot: the file holds exactly what the serial entry point gives
+        s = snaps[1]
+        ref = rigid_clusters(36, s["contact_i"], s["contact_j"], None,
+                             bonds=bonds_from_state(s["contact_state"]))
+        g = r["000001"]
+        np.testing.assert_array_equal(g["label"][()], ref.label)
+        np.testing.assert_array_equal(g["bulk"][()], ref.bulk)
+        np.testing.assert_array_equal(g["sizes"][()], ref.sizes)
+        assert g.attrs["n_redundant"] == ref.n_redundant and g.attrs["n_floppy"] == ref.n_floppy
+        # empty network: nothing rigid, 3N - 3 floppy modes
+        g = r["000002"]
+        assert g.attrs["n_clusters"] == 0 and g.attrs["n_floppy"] == 3 * 36 - 3
+        summ = r["summary"]
+        np.testing.assert_allclose(summ["snapshot_strain"][()], [0.0, 0.01, 0.02])
+        np.testing.assert_array_equal(summ["largest"][()], [36, ref.largest, 0])
+        assert summ["m_rig"][1] == ref.m_rig
+
+
+def test_lfdem_int_file(tmp_path):
+    # a triangle 0-1-2 (non-sliding) plus particle 3 touching 2 (sliding); a state-0 row
+    # (no contact) and a second snapshot where the triangle has one sliding contact
+    text = """# LF_DEM version test
+# np 5
+# VF 0.78
+#1: particle 1 label
+#2: particle 2 label
+#3: contact state (0 = no contact, 1 = frictionless contact, 2 = non-sliding frictional, 3 = sliding frictional)
+# 0.5 5 1.0
+0 1 2 1 0 0 -0.01 0 0 0 0 1 0 0 0 0 0
+1 2 2 1 0 0 -0.01 0 0 0 0 1 0 0 0 0 0
+0 2 2 1 0 0 -0.01 0 0 0 0 1 0 0 0 0 0
+2 3 3 1 0 0 -0.01 0 0 0 0 1 0 0 0 0 0
+3 4 0 1 0 0 0.1 0 0 0 0 0 0 0 0 0 0
+# 0.75 3 1.5
+0 1 2 1 0 0 -0.01 0 0 0 0 1 0 0 0 0 0
+1 2 3 1 0 0 -0.01 0 0 0 0 1 0 0 0 0 0
+0 2 2 1 0 0 -0.01 0 0 0 0 1 0 0 0 0 0
+"""
+    src = tmp_path / "int_test.dat"
+    src.write_text(text)
+    out = str(tmp_path / "out.h5")
+    assert cli.run(parse(["rigidity", "--lfdem", str(src), "--out", out])) == 0
+    with h5py.File(out, "r") as f:
+        g0, g1 = f["rigidity/000000"], f["rigidity/000001"]
+        assert list(g0["label"][()]) == [0, 0, 0, -1, -1]  # N = 5 from '# np 5'
+        assert list(g0["bulk"][()]) == [True, True, False, False, False]
+        assert g0.attrs["n_independent"] == 7 and g0.attrs["spans"] == -1  # no positions
+        assert g1.attrs["n_clusters"] == 0  # 9 - 5 = 4 > 3
+        np.testing.assert_allclose(f["rigidity/summary/snapshot_strain"][()], [0.5, 0.75])
+
+
+def test_needs_exactly_one_input():
+    assert cli.run(parse(["rigidity"])) == 2
