@@ -1,0 +1,153 @@
+"""The distributed resistance system on PETSc: an AIJ matrix with 3×3 blocks (U_x, U_y, Ω_z
+per particle), rows owned by the rank that owns the particle, filled from block-CSR arrays
+(off-process rows, for pairs that straddle ranks, are stashed by PETSc), and a KSP chosen by
+PETSc options. One factorisation serves both right-hand sides of a step (rate-proportional and
+rate-independent). The nonzero pattern is fixed between pair-list rebuilds, so PETSc reuses the
+symbolic factorisation."""
+from __future__ import annotations
+
+import numpy as np
+from mpi4py import MPI
+from petsc4py import PETSc
+
+# Measured default (scripts/bench_solver.py): MUMPS Cholesky on any number of ranks.
+DEFAULT_OPTIONS = "-ksp_type preonly -pc_type cholesky -pc_factor_mat_solver_type mumps"
+PREFIX = "lfdem_"
+
+
+class Pattern:
+    """Unique 3×3 blocks of a step's matrix. `slots` map each contribution to its block."""
+
+    def __init__(self, rows: np.ndarray, cols: np.ndarray):
+        nb = int(max(rows.max(initial=0), cols.max(initial=0))) + 1
+        key = rows.astype(np.int64) * nb + cols
+        uk, inv = np.unique(key, return_inverse=True)
+        self.slots = inv.astype(np.int64)
+        ur = uk // nb
+        self.cols = (uk % nb).astype(PETSc.IntType)
+        self.rowmap, start = np.unique(ur, return_index=True)
+        self.rowmap = self.rowmap.astype(PETSc.IntType)
+        self.indptr = np.append(start, len(uk)).astype(PETSc.IntType)
+        self.n_blocks = len(uk)
+
+
+class ResistanceSolver:
+    """KSP + matrix for the resistance system, rebuilt when the pair pattern changes."""
+
+    def __init__(self, comm: MPI.Comm, options: str = ""):
+        self.comm = comm
+        opts = PETSc.Options(PREFIX)
+        for k, v in _parse_options(DEFAULT_OPTIONS):
+            if not opts.hasName(k):          # PETSC_OPTIONS / command line win over defaults
+                opts[k] = v
+        for k, v in _parse_options(options):  # the scene wins over both
+            opts[k] = v
+        self.ksp = PETSc.KSP().create(comm=comm)
+        self.ksp.setOptionsPrefix(PREFIX)
+        self.A = None
+        self.pattern = None
+        self.iterations = 0
+        self.residual = 0.0
+
+    def set_pattern(self, n_owned: int, pattern: Pattern) -> None:
+        """New matrix for n_owned local block rows and the given block pattern."""
+        if self.A is not None:
+            self.A.destroy()
+        A = PETSc.Mat().create(comm=self.comm)
+        A.setSizes(((3 * n_owned, None), (3 * n_owned, None)), bsize=3)
+        A.setType(PETSc.Mat.Type.AIJ)
+        A.setPreallocationNNZ((3 * 16, 3 * 16))
+        A.setOption(PETSc.Mat.Option.NEW_NONZERO_ALLOCATION_ERR, False)
+        A.setOption(PETSc.Mat.Option.SYMMETRIC, True)
+        A.setOption(PETSc.Mat.Option.SPD, True)
+        self.A, self.pattern = A, pattern
+        self.fill(np.zeros((pattern.n_blocks, 3, 3)))
+        self.ksp.setOperators(A)
+        self.ksp.setFromOptions()
+        self.rstart = A.getOwnershipRange()[0] // 3
+
+    def fill(self, blocks: np.ndarray) -> None:
+        """Set the matrix to the unique blocks (n_blocks, 3, 3) of the pattern."""
+        p = self.pattern
+        self.A.zeroEntries()
+        self.A.setValuesBlockedIJV(p.indptr, p.cols, np.ascontiguousarray(blocks).ravel(),
+                                   addv=PETSc.InsertMode.ADD_VALUES, rowmap=p.rowmap)
+        self.A.assemble()
+
+    def rhs(self, n_owned: int, ghost_rows: np.ndarray, f_owned: np.ndarray,
+            f_ghost: np.ndarray) -> PETSc.Vec:
+        """Right-hand side from forces on owned particles (n_owned, 3) and on ghosts, added to
+        their owners' rows (ghost_rows: global block row of each ghost)."""
+        b = self.A.createVecLeft()
+        b.setArray(np.ascontiguousarray(f_owned).ravel())
+        if len(ghost_rows):
+            idx = (3 * ghost_rows[:, None] + np.arange(3)[None, :]).astype(PETSc.IntType).ravel()
+            b.setValues(idx, np.ascontiguousarray(f_ghost).ravel(), addv=PETSc.InsertMode.ADD_VALUES)
+        b.assemble()
+        return b
+
+    def solve(self, b: PETSc.Vec) -> np.ndarray:
+        """Solve A x = b; returns the owned part of x as (n_owned, 3)."""
+        x = b.duplicate()
+        self.ksp.solve(b, x)
+        reason = self.ksp.getConvergedReason()
+        if reason < 0:
+            raise RuntimeError(f"PETSc KSP did not converge (reason {reason}); "
+                               "check solver.options")
+        self.iterations = self.ksp.getIterationNumber()
+        self.residual = self.ksp.getResidualNorm()
+        out = x.getArray().reshape(-1, 3).copy()
+        x.destroy()
+        b.destroy()
+        return out
+
+    def mult(self, v_owned: np.ndarray) -> np.ndarray:
+        """A·v for owned velocities (for force-balance checks)."""
+        x = self.A.createVecRight()
+        x.setArray(np.ascontiguousarray(v_owned).ravel())
+        y = self.A.createVecLeft()
+        self.A.mult(x, y)
+        out = y.getArray().reshape(-1, 3).copy()
+        x.destroy()
+        y.destroy()
+        return out
+
+    def describe(self) -> str:
+        pc = self.ksp.getPC()
+        s = f"{self.ksp.getType()}+{pc.getType()}"
+        if pc.getType() in ("cholesky", "lu"):
+            s += f"({pc.getFactorSolverType()})"
+        return s
+
+    def destroy(self) -> None:
+        self.ksp.destroy()
+        if self.A is not None:
+            self.A.destroy()
+
+
+def _parse_options(text: str) -> list[tuple[str, str]]:
+    """'-a 1 -b -c x' -> [('a', '1'), ('b', ''), ('c', 'x')]; later keys override earlier."""
+    words = text.split()
+    out = []
+    i = 0
+    while i < len(words):
+        w = words[i]
+        if not w.startswith("-"):
+            raise ValueError(f"solver.options: expected an option name at {w!r}")
+        val = ""
+        if i + 1 < len(words) and not _is_option(words[i + 1]):
+            val = words[i + 1]
+            i += 1
+        out.append((w.lstrip("-"), val))
+        i += 1
+    return out
+
+
+def _is_option(w: str) -> bool:
+    if not w.startswith("-"):
+        return False
+    try:
+        float(w)
+        return False
+    except ValueError:
+        return True

@@ -1,0 +1,83 @@
+"""Frictional contact between two overlapping spheres (gap h < 0): linear normal spring kn·|h|,
+normal dashpot (coefficient kn·τ, in the resistance matrix: it is rate-proportional), and a
+tangential spring kt·ξ with history ξ kept per contact, projected onto the current tangent
+line, and the Coulomb limit |kt ξ| ≤ μ kn|h| (the spring forces; the dashpot acts normally
+only). d is the unit vector from sphere 0 to sphere 1; forces are those on sphere 0.
+
+Contact states: 0 none, 1 frictionless (μ = 0), 2 non-sliding, 3 sliding.
+"""
+from __future__ import annotations
+
+from numba import njit
+
+NONE, FRICTIONLESS, NON_SLIDING, SLIDING = 0, 1, 2, 3
+
+
+@njit(cache=True)
+def spring_forces(a0, a1, dx, dy, h, xi_x, xi_y, kn, kt, f):
+    """Spring force and torques from a contact into f (6,) = (F0x, F0y, T0, F1x, F1y, T1).
+    Normal: kn·(−h) pushing the spheres apart. Tangential: kt ξ on sphere 0 (ξ is the
+    displacement of 1's contact point relative to 0's), −kt ξ on sphere 1; torque arm a·d."""
+    fn = -kn * h
+    ftx, fty = kt * xi_x, kt * xi_y
+    f[0] = -fn * dx + ftx
+    f[1] = -fn * dy + fty
+    f[3] = fn * dx - ftx
+    f[4] = fn * dy - fty
+    # torque on 0: (a0 d) × Ft ; on 1: (−a1 d) × (−Ft)
+    cross = dx * fty - dy * ftx
+    f[2] = a0 * cross
+    f[5] = a1 * cross
+
+
+@njit(cache=True)
+def dashpot_resistance(dx, dy, coeff, R):
+    """Adds the normal dashpot coeff·((V1 − V0)·d) d (force on 0) to the 6×6 resistance."""
+    pxx, pxy, pyy = coeff * dx * dx, coeff * dx * dy, coeff * dy * dy
+    for s in range(2):
+        for t in range(2):
+            sg = 1.0 if s == t else -1.0
+            R[3 * s, 3 * t] += sg * pxx
+            R[3 * s, 3 * t + 1] += sg * pxy
+            R[3 * s + 1, 3 * t] += sg * pxy
+            R[3 * s + 1, 3 * t + 1] += sg * pyy
+
+
+@njit(cache=True)
+def update_history(a0, a1, dx, dy, h, xi, v, affine_dvx, dt, kn, kt, mu):
+    """Advance the tangential history xi (2,) by the tangential relative displacement of the
+    contact points over dt, project it on the current tangent line and apply the Coulomb
+    limit. v (6,) are total velocities minus the affine ones; affine_dvx is γ̇ (y1 − y0), the
+    affine x velocity of 1 relative to 0 (ambient rotation Ω∞ = −γ̇/2 cancels between the
+    contact points only in part, so it is passed in v as total ω). Returns the state."""
+    if mu == 0.0:
+        xi[0] = 0.0
+        xi[1] = 0.0
+        return FRICTIONLESS
+    # velocity of 1's contact point relative to 0's: V1 − V0 − (a0 ω0 + a1 ω1) ẑ × d
+    w = a0 * v[2] + a1 * v[5]
+    rvx = v[3] - v[0] + affine_dvx + w * dy
+    rvy = v[4] - v[1] - w * dx
+    xi[0] += rvx * dt
+    xi[1] += rvy * dt
+    return project(dx, dy, h, xi, kn, kt, mu)
+
+
+@njit(cache=True)
+def project(dx, dy, h, xi, kn, kt, mu):
+    """Project xi onto the tangent line and clip it to the Coulomb cone. Returns the state."""
+    if mu == 0.0:
+        xi[0] = 0.0
+        xi[1] = 0.0
+        return FRICTIONLESS
+    dn = xi[0] * dx + xi[1] * dy
+    xi[0] -= dn * dx
+    xi[1] -= dn * dy
+    ft = kt * (xi[0] * xi[0] + xi[1] * xi[1]) ** 0.5
+    fmax = mu * kn * (-h)
+    if ft > fmax:
+        s = fmax / ft
+        xi[0] *= s
+        xi[1] *= s
+        return SLIDING
+    return NON_SLIDING

@@ -1,0 +1,275 @@
+"""The simulation object: owns the particle state of this rank, the ghost layer, the pair list
+and the solver, and advances the system under stress or rate control.
+
+Data flow per step: ghost positions → pair loop (matrix blocks, right-hand sides) → PETSc solve
+of the rate-proportional (γ̇ = 1) and rate-independent parts with one factorisation → ghost
+velocities → stresses → γ̇ (stress control) → integrator → contact histories.
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+from mpi4py import MPI
+
+from hpc_lfdem import assembly, box
+from hpc_lfdem.linalg import Pattern, ResistanceSolver
+from hpc_lfdem.packing import random_packing
+from hpc_lfdem.parallel.halo import SlabDomain
+from hpc_lfdem.parallel.reduce import allmax, allsum
+from hpc_lfdem.params import pair_params
+from hpc_lfdem.scene import Scene, interaction_range
+
+SIX_PI = 6.0 * math.pi   # stress unit: η0γ̇0 = F0/(6πa²) with 6πη0 = 1 internally
+
+
+@dataclass
+class Solution:
+    """Velocities and stresses of one configuration. v (n_all, 3) non-affine (U_x, U_y, Ω_z);
+    stresses in η0γ̇0 units as (xx, xy, yy)."""
+    v: np.ndarray
+    v_rp: np.ndarray
+    v_ri: np.ndarray
+    shear_rate: float
+    eta_e: float                  # lubrication + dashpot viscosity per unit rate (xy)
+    stress_hydro: np.ndarray      # solvent, lubrication stresslets (both parts)
+    stress_contact: np.ndarray    # springs and dashpots
+    stress_repulsive: np.ndarray
+    stress_total: np.ndarray
+    f_rp: np.ndarray
+    f_ri: np.ndarray
+    active: np.ndarray
+    fn: np.ndarray
+
+
+class Simulation:
+    """One run. `comm` may be any communicator; all ranks construct it with the same scene.
+    `initial` = (positions (N, 2), radii (N,)) on rank 0 overrides the random packing."""
+
+    def __init__(self, scene: Scene, comm: MPI.Comm = MPI.COMM_WORLD,
+                 initial: tuple[np.ndarray, np.ndarray] | None = None):
+        self.scene = scene
+        self.comm = comm
+        self.lx, self.ly = scene.box_lengths()
+        self.area = self.lx * self.ly
+        self.params = pair_params(scene)
+        self.reach = interaction_range(scene) + scene.run.skin
+        self.domain = SlabDomain(comm, self.lx, self.ly, self.reach)
+        p = scene.particles
+        self.n_total = p.N
+        if comm.rank == 0:
+            pos, rad = initial if initial is not None else random_packing(
+                p.N, p.radius_ratio, p.small_area_fraction, self.lx, self.ly, p.seed)
+            if len(pos) != p.N:
+                raise ValueError(f"initial configuration has {len(pos)} particles, "
+                                 f"particles.N = {p.N}")
+            self.gid = np.arange(p.N, dtype=np.int64)
+        else:
+            pos, rad = np.zeros((0, 2)), np.zeros(0)
+            self.gid = np.zeros(0, dtype=np.int64)
+        self.pos = np.array(pos, dtype=np.float64)
+        self.radius = np.array(rad, dtype=np.float64)
+        self.vel = np.zeros((len(self.pos), 3))
+        self.phi = math.pi * comm.allreduce(float(np.sum(self.radius**2))) / self.area
+        self.solvent = 1.0 + 2.5 * self.phi
+        self.strain = 0.0
+        self.time = 0.0
+        self.shift = 0.0
+        self.shear_rate = scene.flow.shear_rate if scene.flow.mode == "rate" else 0.0
+        self.steps = 0
+        self.rebuilds = 0
+        self.imbalance = 1.0
+        self.solver = ResistanceSolver(comm, scene.solver.options)
+        self.pi = np.zeros(0, dtype=np.int64)
+        self.pj = np.zeros(0, dtype=np.int64)
+        self.xi = np.zeros((0, 2))
+        self.state = np.zeros(0, dtype=np.int8)
+        self.rebuild()
+
+    # ---------------------------------------------------------------- layout
+    @property
+    def n(self) -> int:
+        return len(self.pos)
+
+    def rebuild(self) -> None:
+        """Wrap, migrate, rebalance, rebuild ghosts, pair list and matrix pattern."""
+        self.shift %= self.lx
+        self.pos, _ = box.wrap(self.pos, self.lx, self.ly, self.shift)
+        keep = self.state > 0
+        hist_owner = self.pi[keep]
+        hist = {"key": np.stack([self.gid_all[self.pi[keep]], self.gid_all[self.pj[keep]]], 1)
+                if len(self.pi) else np.zeros((0, 2), np.int64),
+                "xi": self.xi[keep], "state": self.state[keep]}
+        self.imbalance = self.domain.rebalance(self.pos[:, 1])
+        arrays, rows = self.domain.migrate(
+            self.pos[:, 1], {"gid": self.gid, "pos": self.pos, "radius": self.radius,
+                             "vel": self.vel}, {"hist": (hist_owner, hist)})
+        order = np.argsort(arrays["gid"], kind="stable")
+        self.gid, self.pos = arrays["gid"][order], arrays["pos"][order]
+        self.radius, self.vel = arrays["radius"][order], arrays["vel"][order]
+        offset = self.comm.exscan(self.n) or 0
+        self.row = offset + np.arange(self.n, dtype=np.int64)
+        g = self.domain.build_ghosts(self.pos, self.shift)
+        self.ghosts = g
+        self.gid_all = np.concatenate([self.gid, self.domain.forward(g, self.gid)])
+        self.radius_all = np.concatenate([self.radius, self.domain.forward(g, self.radius)])
+        self.row_all = np.concatenate([self.row, self.domain.forward(g, self.row)])
+        self.pos_all = self._positions_all(self.pos)
+        from hpc_lfdem.neighbors import pair_list
+        lub_cut = self.params[3] if self.params[0] else 0.0
+        other = 10.0 * self.params[11] if self.params[9] else 0.0
+        self.pi, self.pj = pair_list(self.pos_all, self.radius_all, self.gid_all, self.n,
+                                     lub_cut, other, self.scene.run.skin)
+        self._match_histories(rows["hist"])
+        ri, rj = self.row_all[self.pi], self.row_all[self.pj]
+        rows_ = np.concatenate([ri, ri, rj, rj, self.row])
+        cols_ = np.concatenate([ri, rj, ri, rj, self.row])
+        pattern = Pattern(rows_, cols_)
+        m = len(self.pi)
+        self.slots = pattern.slots[:4 * m].reshape(4, m).T.copy()
+        self.diag_slots = pattern.slots[4 * m:].copy()
+        self.solver.set_pattern(self.n, pattern)
+        self.disp_na = np.zeros((self.n, 2))
+        self.build_shift, self.build_strain = self.shift, self.strain
+        self.rebuilds += 1
+
+    def _match_histories(self, hist: dict[str, np.ndarray]) -> None:
+        m = len(self.pi)
+        self.xi = np.zeros((m, 2))
+        self.state = np.zeros(m, dtype=np.int8)
+        if len(hist["key"]) == 0 or m == 0:
+            return
+        nt = self.n_total
+        new_key = self.gid_all[self.pi] * nt + self.gid_all[self.pj]
+        old_key = hist["key"][:, 0] * nt + hist["key"][:, 1]
+        order = np.argsort(new_key)
+        at = np.searchsorted(new_key[order], old_key)
+        at = np.clip(at, 0, m - 1)
+        found = new_key[order][at] == old_key
+        if not np.all(found):
+            raise RuntimeError("contact history lost at rebuild: a contact left the pair list "
+                               "(the skin criterion was violated)")
+        self.xi[order[at]] = hist["xi"]
+        self.state[order[at]] = hist["state"]
+
+    def _positions_all(self, pos: np.ndarray) -> np.ndarray:
+        return np.concatenate([pos, self.domain.ghost_positions(self.ghosts, pos, self.shift)])
+
+    def _all(self, values: np.ndarray) -> np.ndarray:
+        return np.concatenate([values, self.domain.forward(self.ghosts, values)])
+
+    # ---------------------------------------------------------------- physics
+    def solve(self) -> Solution:
+        """Velocities and stresses at the current positions (pos_all)."""
+        nb = self.solver.pattern.n_blocks
+        m, n_all = len(self.pi), len(self.pos_all)
+        blocks = np.zeros((nb, 3, 3))
+        f_rp = np.zeros((n_all, 3))
+        f_ri = np.zeros((n_all, 3))
+        coef = np.zeros((m, assembly.N_COEF))
+        fn = np.zeros(m)
+        active = np.zeros(m, dtype=np.int8)
+        assembly.pair_terms(self.pos_all, self.radius_all, self.pi, self.pj, self.slots,
+                            self.params, self.xi, blocks, f_rp, f_ri, coef, fn, active)
+        assembly.drag_blocks(self.radius, self.n, self.diag_slots, blocks)
+        s = self.solver
+        s.fill(blocks)
+        grow = self.row_all[self.n:]
+        v_rp = self._all(s.solve(s.rhs(self.n, grow, f_rp[:self.n], f_rp[self.n:])))
+        v_ri = self._all(s.solve(s.rhs(self.n, grow, f_ri[:self.n], f_ri[self.n:])))
+        s_rp = np.zeros((4, 3))
+        s_ri = np.zeros((4, 3))
+        args = (self.pos_all, self.radius_all, self.pi, self.pj, self.params, self.xi, coef,
+                active)
+        assembly.pair_stress(*args, v_rp, 1.0, True, False, s_rp)
+        assembly.pair_stress(*args, v_ri, 0.0, False, True, s_ri)
+        both = allsum(self.comm, np.stack([s_rp, s_ri])) * (SIX_PI / self.area)
+        s_rp, s_ri = both[0], both[1]
+        eta_e = s_rp[0, 1] + s_rp[1, 1]
+        sigma_ri = s_ri.sum(axis=0)[1]
+        if self.scene.flow.mode == "stress":
+            rate = (self.scene.flow.stress - sigma_ri) / (self.solvent + eta_e)
+        else:
+            rate = self.scene.flow.shear_rate
+        solvent = np.array([0.0, self.solvent * rate, 0.0])
+        hydro = solvent + rate * s_rp[0] + s_ri[0]
+        cont = rate * s_rp[1] + s_ri[1] + s_ri[2]
+        rep = s_ri[3]
+        return Solution(v=rate * v_rp + v_ri, v_rp=v_rp, v_ri=v_ri, shear_rate=rate,
+                        eta_e=eta_e, stress_hydro=hydro, stress_contact=cont,
+                        stress_repulsive=rep, stress_total=hydro + cont + rep, f_rp=f_rp,
+                        f_ri=f_ri, active=active, fn=fn)
+
+    def time_step(self, sol: Solution) -> float:
+        """dt so that the largest non-affine displacement, sliding displacement and affine
+        displacement over one radius stay below run.disp_max."""
+        vmax = float(np.max(np.hypot(sol.v[:self.n, 0], sol.v[:self.n, 1]), initial=0.0))
+        vslide = assembly.max_sliding_speed(self.pos_all, self.radius_all, self.pi, self.pj,
+                                            self.state, sol.v, -0.5 * sol.shear_rate,
+                                            sol.shear_rate)
+        speed = allmax(self.comm, max(vmax, vslide, abs(sol.shear_rate)))
+        return self.scene.run.disp_max / max(speed, 1e-300)
+
+    def _move(self, pos0: np.ndarray, sol: Solution, dt: float) -> None:
+        """Positions pos0 advanced by dt with the velocities of sol (owned and ghosts)."""
+        v = sol.v[:self.n, :2]
+        aff = np.zeros_like(v)
+        aff[:, 0] = sol.shear_rate * pos0[:, 1]
+        self.pos = pos0 + (v + aff) * dt
+        self.pos_all = self._positions_all(self.pos)
+
+    def step(self) -> Solution:
+        """One time step; returns the solution at the start of the step (what was recorded)."""
+        sol = self.solve()
+        dt = self.time_step(sol)
+        pos0, xi0 = self.pos.copy(), self.xi.copy()
+        shift0, pos_all0 = self.shift, self.pos_all
+        use = sol
+        if self.scene.run.integrator == "midpoint":
+            self._advance(pos0, pos_all0, sol, 0.5 * dt, shift0)
+            use = self.solve()
+            self.xi[:] = xi0
+            pos_mid = self.pos_all
+            self._advance(pos0, pos_mid, use, dt, shift0)
+        else:
+            self._advance(pos0, pos_all0, sol, dt, shift0)
+        self.disp_na += use.v[:self.n, :2] * dt
+        self.vel = use.v[:self.n].copy()
+        self.strain += use.shear_rate * dt
+        self.time += dt
+        self.dt = dt
+        self.steps += 1
+        self._maybe_rebuild()
+        return sol
+
+    def _advance(self, pos0, pos_old_all, sol: Solution, dt: float, shift0: float) -> None:
+        self.shift = shift0 + sol.shear_rate * self.ly * dt
+        self._move(pos0, sol, dt)
+        assembly.advance_histories(self.pos_all, self.radius_all, self.pi, self.pj,
+                                   self.params, self.xi, self.state, sol.v,
+                                   -0.5 * sol.shear_rate, sol.shear_rate, pos_old_all, dt)
+
+    def _maybe_rebuild(self) -> None:
+        dmax = float(np.max(np.hypot(self.disp_na[:, 0], self.disp_na[:, 1]), initial=0.0))
+        dmax = allmax(self.comm, dmax)
+        drift = max(abs(self.strain - self.build_strain) * self.reach,
+                    abs(self.shift - self.build_shift))
+        if 2.0 * dmax + drift > self.scene.run.skin:
+            self.rebuild()
+
+    # ---------------------------------------------------------------- views
+    def contacts(self):
+        """Local contacts (h < 0) at the current positions: (gid pairs (k, 2), state (k,),
+        normal spring force (k,), tangential force on the lower id along ẑ × d (k,))."""
+        i, j = self.pi, self.pj
+        d = self.pos_all[j] - self.pos_all[i]
+        r = np.hypot(d[:, 0], d[:, 1])
+        h = r - self.radius_all[i] - self.radius_all[j]
+        c = (h < 0) & (self.params[4] > 0)
+        d = d[c] / r[c, None]
+        t = np.stack([-d[:, 1], d[:, 0]], 1)
+        kn, kt = self.params[5], self.params[6]
+        ft = kt * np.sum(self.xi[c] * t, axis=1)
+        keys = np.stack([self.gid_all[i[c]], self.gid_all[j[c]]], 1)
+        return keys, self.state[c], -kn * h[c], ft
