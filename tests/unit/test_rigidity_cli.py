@@ -92,3 +92,34 @@ def test_lfdem_int_file(tmp_path):
 
 def test_needs_exactly_one_input():
     assert cli.run(parse(["rigidity"])) == 2
+
+
+def test_crash_keeps_previous_results(tmp_path, monkeypatch):
+    snaps, Lx, Ly = snapshots()
+    path = str(tmp_path / "run.h5")
+    write_run_file(path, snaps, Lx, Ly)
+    assert cli.run(parse(["rigidity", path])) == 0
+    from hpc_lfdem.rigidity import store
+
+    calls = []
+
+    def failing(tmp, name, res, span):
+        calls.append(name)
+        if len(calls) == 2:
+            raise RuntimeError("simulated crash")
+        return original(tmp, name, res, span)
+
+    original = store.write_snapshot
+    monkeypatch.setattr(store, "write_snapshot", failing)
+    try:
+        cli.run(parse(["rigidity", path]))
+    except RuntimeError:
+        pass
+    with h5py.File(path, "r") as f:
+        assert calls == ["000000", "000001"]
+        assert sorted(f["rigidity"].keys()) == ["000000", "000001", "000002", "summary"]
+        assert f["rigidity/000000"].attrs["largest"] == 36  # the complete earlier result
+    monkeypatch.undo()
+    assert cli.run(parse(["rigidity", path])) == 0  # next run discards the leftover
+    with h5py.File(path, "r") as f:
+        assert sorted(f.keys()) == ["box", "rigidity", "snapshots"]
