@@ -160,8 +160,9 @@ class Simulation:
         return np.concatenate([values, self.domain.forward(self.ghosts, values)])
 
     # ---------------------------------------------------------------- physics
-    def solve(self) -> Solution:
-        """Velocities and stresses at the current positions (pos_all)."""
+    def solve(self, external: np.ndarray | None = None) -> Solution:
+        """Velocities and stresses at the current positions (pos_all). `external` (n, 3):
+        optional force and torque on the owned particles (rate-independent), for checks."""
         nb = self.solver.pattern.n_blocks
         m, n_all = len(self.pi), len(self.pos_all)
         blocks = np.zeros((nb, 3, 3))
@@ -173,6 +174,8 @@ class Simulation:
         assembly.pair_terms(self.pos_all, self.radius_all, self.pi, self.pj, self.slots,
                             self.params, self.xi, blocks, f_rp, f_ri, coef, fn, active)
         assembly.drag_blocks(self.radius, self.n, self.diag_slots, blocks)
+        if external is not None:
+            f_ri[:self.n] += external
         s = self.solver
         s.fill(blocks)
         grow = self.row_all[self.n:]
