@@ -37,10 +37,14 @@ class ResistanceSolver:
     def __init__(self, comm: MPI.Comm, options: str = ""):
         self.comm = comm
         opts = PETSc.Options(PREFIX)
-        for k, v in _parse_options(DEFAULT_OPTIONS):
-            if not opts.hasName(k):          # PETSC_OPTIONS / command line win over defaults
+        given = _parse_options(options)
+        # The default is a whole solver: it applies only when neither the scene nor
+        # PETSC_OPTIONS chooses the KSP or PC (a half-default, e.g. ICC with MUMPS, fails).
+        chosen = {k for k, _ in given} | {k for k in ("ksp_type", "pc_type") if opts.hasName(k)}
+        if not chosen & {"ksp_type", "pc_type"}:
+            for k, v in _parse_options(DEFAULT_OPTIONS):
                 opts[k] = v
-        for k, v in _parse_options(options):  # the scene wins over both
+        for k, v in given:
             opts[k] = v
         self.ksp = PETSc.KSP().create(comm=comm)
         self.ksp.setOptionsPrefix(PREFIX)
