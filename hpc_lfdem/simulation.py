@@ -8,6 +8,8 @@ velocities → stresses → γ̇ (stress control) → integrator → contact his
 from __future__ import annotations
 
 import math
+import time
+from collections import defaultdict
 from dataclasses import dataclass
 
 import numpy as np
@@ -81,6 +83,7 @@ class Simulation:
         self.rebuilds = 0
         self.imbalance = 1.0
         self.solver = ResistanceSolver(comm, scene.solver.options)
+        self.timers: dict[str, float] = defaultdict(float)   # seconds, by phase
         self.pi = np.zeros(0, dtype=np.int64)
         self.pj = np.zeros(0, dtype=np.int64)
         self.xi = np.zeros((0, 2))
@@ -94,6 +97,7 @@ class Simulation:
 
     def rebuild(self) -> None:
         """Wrap, migrate, rebalance, rebuild ghosts, pair list and matrix pattern."""
+        t0 = time.perf_counter()
         self.shift %= self.lx
         self.pos, _ = box.wrap(self.pos, self.lx, self.ly, self.shift)
         keep = self.state > 0
@@ -133,6 +137,7 @@ class Simulation:
         self.disp_na = np.zeros((self.n, 2))
         self.build_shift, self.build_strain = self.shift, self.strain
         self.rebuilds += 1
+        self.timers["neighbours"] += time.perf_counter() - t0
 
     def _match_histories(self, hist: dict[str, np.ndarray]) -> None:
         m = len(self.pi)
@@ -163,6 +168,7 @@ class Simulation:
     def solve(self, external: np.ndarray | None = None) -> Solution:
         """Velocities and stresses at the current positions (pos_all). `external` (n, 3):
         optional force and torque on the owned particles (rate-independent), for checks."""
+        t0 = time.perf_counter()
         nb = self.solver.pattern.n_blocks
         m, n_all = len(self.pi), len(self.pos_all)
         blocks = np.zeros((nb, 3, 3))
@@ -179,8 +185,12 @@ class Simulation:
         s = self.solver
         s.fill(blocks)
         grow = self.row_all[self.n:]
-        v_rp = self._all(s.solve(s.rhs(self.n, grow, f_rp[:self.n], f_rp[self.n:])))
-        v_ri = self._all(s.solve(s.rhs(self.n, grow, f_ri[:self.n], f_ri[self.n:])))
+        b_rp = s.rhs(self.n, grow, f_rp[:self.n], f_rp[self.n:])
+        b_ri = s.rhs(self.n, grow, f_ri[:self.n], f_ri[self.n:])
+        t1 = time.perf_counter()
+        x_rp, x_ri = s.solve(b_rp), s.solve(b_ri)
+        t2 = time.perf_counter()
+        v_rp, v_ri = self._all(x_rp), self._all(x_ri)
         s_rp = np.zeros((4, 3))
         s_ri = np.zeros((4, 3))
         args = (self.pos_all, self.radius_all, self.pi, self.pj, self.params, self.xi, coef,
@@ -196,6 +206,10 @@ class Simulation:
         else:
             rate = self.scene.flow.shear_rate
         solvent = np.array([0.0, self.solvent * rate, 0.0])
+        t3 = time.perf_counter()
+        self.timers["assembly"] += t1 - t0
+        self.timers["solve"] += t2 - t1
+        self.timers["stress"] += t3 - t2
         hydro = solvent + rate * s_rp[0] + s_ri[0]
         cont = rate * s_rp[1] + s_ri[1] + s_ri[2]
         rep = s_ri[3]
