@@ -58,3 +58,14 @@ def folded(sim, f):
 @pytest.fixture
 def comm_self():
     return MPI.COMM_SELF
+
+
+def dense_matrix(A):
+    """Dense numpy copy of a PETSc matrix. Note: A.convert('dense') with no target converts A
+    itself in place (petsc4py semantics), which would break the engine's next fill."""
+    from petsc4py import PETSc
+    out = PETSc.Mat()
+    A.convert("dense", out)
+    arr = out.getDenseArray().copy()
+    out.destroy()
+    return arr

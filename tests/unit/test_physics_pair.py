@@ -10,7 +10,7 @@ import math
 import numpy as np
 import pytest
 
-from conftest import make_sim, pair_positions, scene_text
+from conftest import dense_matrix, make_sim, pair_positions, scene_text
 
 DELTA = 1e-3
 
@@ -158,7 +158,7 @@ def test_shear_past_each_other_matches_jo_matrix(ratio, h):
     scale = np.abs(expect).max()
     assert np.allclose(sol.v_ri[:2], expect, rtol=0, atol=1e-10 * scale)
     # and the assembled PETSc matrix is that matrix
-    A = sim.solver.A.convert("dense").getDenseArray()
+    A = dense_matrix(sim.solver.A)
     assert np.allclose(A, M, rtol=0, atol=1e-12 * np.abs(M).max())
 
 

@@ -1,0 +1,106 @@
+"""The assembled resistance matrix of dense random configurations: symmetric, positive
+definite, and the solves satisfy force and torque balance R·V = γ̇ f_rp + f_ri per particle."""
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from conftest import dense_matrix, folded, make_sim, scene_text
+
+DENSE = dict(contact={"kn": 1e4, "mu": 1.0, "relaxation_time": 1e-3},
+             repulsion={"F0": 1.0, "length": 0.05})
+
+
+def dense_sim(n, phi, seed, mode="stress"):
+    text = scene_text(n=n, phi=phi, ratio=1.4, mode=mode, rate=1.0, stress=10.0, **DENSE)
+    return make_sim(text, overrides=[f"particles.seed={seed}"])
+
+
+CASES = [(60, 0.70, 1), (100, 0.76, 2), (150, 0.80, 3)]
+
+
+@pytest.fixture(scope="module", params=CASES, ids=lambda c: f"N{c[0]}-phi{c[1]}")
+def stepped(request):
+    """A dense system advanced a few steps (so contacts and histories exist)."""
+    n, phi, seed = request.param
+    sim = dense_sim(n, phi, seed)
+    for _ in range(5):
+        sim.step()
+    return sim
+
+
+def test_matrix_symmetric_and_positive_definite(stepped):
+    sim = stepped
+    sim.solve()
+    A = dense_matrix(sim.solver.A)
+    assert A.shape == (3 * sim.n, 3 * sim.n)
+    scale = np.abs(A).max()
+    # symmetry to round-off (blocks are added in different orders: a few ulps of |A|)
+    assert np.abs(A - A.T).max() <= 1e-13 * scale
+    w = np.linalg.eigvalsh(0.5 * (A + A.T))
+    # positive definite: every eigenvalue at least of the order of the smallest one-body drag
+    # (lubrication and dashpots are positive semi-definite and only add to the drag)
+    drag_min = min(sim.radius.min(), 4 / 3 * sim.radius.min() ** 3)
+    assert w.min() > 0.0
+    assert w.min() >= drag_min * (1 - 1e-8)
+    # the system really is lubrication-dominated (otherwise the test would say little)
+    assert w.max() > 100 * drag_min
+
+
+def test_force_torque_balance_residual(stepped):
+    """R·V − (γ̇ F_rp + F_ri) ≤ 1e-10 per particle, for both parts and the total."""
+    sim = stepped
+    sol = sim.solve()
+    n = sim.n
+    assert len(sim.pos_all) > n        # ghosts take part (periodic images)
+    b_rp, b_ri = folded(sim, sol.f_rp), folded(sim, sol.f_ri)
+    for v, b in ((sol.v_rp, b_rp), (sol.v_ri, b_ri),
+                 (sol.v, sol.shear_rate * b_rp + b_ri)):
+        res = sim.solver.mult(v[:n]) - b
+        scale = max(1.0, np.abs(b).max())
+        assert np.abs(res).max() <= 1e-10 * scale
+    # ghosts carry their owners' non-affine velocities
+    owner = {g: k for k, g in enumerate(sim.gid)}
+    idx = np.array([owner[g] for g in sim.gid_all[n:]])
+    assert np.array_equal(sol.v[n:], sol.v[idx])
+
+
+def test_momentum_conservation_of_pair_forces(stepped):
+    """Pair forces are internal: the sums of the right-hand sides vanish (Newton's third law),
+    and so do the sums of R·V (each pair's resistance conserves momentum)."""
+    sim = stepped
+    sol = sim.solve()
+    for f in (sol.f_rp, sol.f_ri):
+        tot = f[:, :2].sum(axis=0)
+        assert np.abs(tot).max() <= 1e-10 * max(1.0, np.abs(f).max())
+
+
+def test_dissipation_non_negative(stepped):
+    """V·R·V ≥ 0 for the solved velocities and random vectors, and the dissipative
+    (rate-proportional) viscosity η_e ≥ 0, so (η_s + η_e) γ̇² ≥ 0.
+
+    Note: σ_xy γ̇ ≥ 0 is NOT a theorem here: the work done by the boundaries is dissipation
+    plus the change of the elastic energy stored in springs and repulsion, so while a freshly
+    packed, frustrated configuration relaxes, σ_xy γ̇ can be negative (stress control then gives
+    γ̇ < 0 when the residual σ_ri,xy exceeds the target, as seen at φ = 0.8, σ = 10). The
+    statement that does hold is for the rate-proportional part, tested here."""
+    sim = stepped
+    sol = sim.solve()
+    n = sim.n
+    rng = np.random.default_rng(0)
+    for v in (sol.v[:n], sol.v_rp[:n], sol.v_ri[:n], rng.normal(size=(n, 3))):
+        assert np.sum(v * sim.solver.mult(v)) > 0.0
+    assert sol.eta_e >= 0.0
+    # η_e is the lubrication + dashpot xy stress per unit rate: by the reciprocal theorem
+    # its velocity part is −(6π/A) Σ f_rp·v_rp and the bare strain part is positive.
+    assert sol.eta_e > 0.0
+
+
+def test_shear_work_non_negative_without_stored_energy():
+    """With no springs or repulsion nothing stores energy: σ_xy γ̇ ≥ 0 under stress control."""
+    text = scene_text(n=100, phi=0.76, ratio=1.4, mode="stress", stress=10.0)
+    sim = make_sim(text)
+    for _ in range(3):
+        sol = sim.step()
+        assert sol.shear_rate > 0.0
+        assert sol.stress_total[1] * sol.shear_rate > 0.0
