@@ -54,12 +54,13 @@ class SlabDomain:
         r = np.searchsorted(self.cuts, y, side="right") - 1
         return np.clip(r, 0, self.size - 1)
 
-    def rebalance(self, y_owned: np.ndarray) -> float:
-        """Move the cuts to equal-count quantiles of y (keeping every slab at least `reach`
-        thick). Returns the particle imbalance max/mean before the move."""
+    def rebalance(self, y_owned: np.ndarray, tolerance: float = 1.05) -> float:
+        """When the particle imbalance max/mean exceeds `tolerance`, move the cuts to
+        equal-count quantiles of y (keeping every slab at least `reach` thick). Returns the
+        imbalance before any move."""
         counts = np.array(self.comm.allgather(len(y_owned)))
         imbalance = counts.max() / max(counts.mean(), 1e-300)
-        if self.size == 1:
+        if self.size == 1 or imbalance <= tolerance:
             return float(imbalance)
         ys = np.sort(np.concatenate(self.comm.allgather(np.asarray(y_owned))))
         q = ys[(np.arange(1, self.size) * len(ys)) // self.size]
