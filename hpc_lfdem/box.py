@@ -44,7 +44,9 @@ def displacement(xi: np.ndarray, xj: np.ndarray, lx: float, ly: float,
 
 
 def velocity_jump(ny: np.ndarray, shear_rate: float, ly: float) -> np.ndarray:
-    """Change (n, 2) of the total velocity of a particle crossing ny times upwards."""
+    """Change (n, 2) of the total velocity of a particle crossing ny times upwards (ny as
+    returned by `wrap`). It keeps its non-affine velocity and re-enters ny Ly lower, where the
+    affine velocity is γ̇ ny Ly smaller: the jump is −ny γ̇ Ly e_x."""
     out = np.zeros((len(ny), 2))
-    out[:, 0] = ny * shear_rate * ly
+    out[:, 0] = -ny * shear_rate * ly
     return out
