@@ -49,6 +49,15 @@ def main(args: argparse.Namespace) -> int:
         bad = f"hpc-lfdem run: error: {out} exists; choose another -o or pass --overwrite"
     else:
         bad = None
+    initial = None
+    if comm.rank == 0 and bad is None and sc.particles.init_file:
+        from hpc_lfdem.io.runfile import read_initial
+        lx, ly = sc.box_lengths()
+        try:
+            initial = read_initial(sc.particles.init_file, sc.particles.N, sc.particles.phi,
+                                   lx, ly)
+        except ValueError as exc:
+            bad = f"hpc-lfdem run: error: {exc}"
     bad = comm.bcast(bad, root=0)
     if bad:
         if comm.rank == 0:
@@ -56,7 +65,7 @@ def main(args: argparse.Namespace) -> int:
         return 2
     from hpc_lfdem.io.runfile import RunWriter
     from hpc_lfdem.simulation import Simulation
-    sim = Simulation(sc, comm)
+    sim = Simulation(sc, comm, initial=initial)
     writer = RunWriter(out, sim, overwrite=True)
     try:
         run(sim, writer, quiet=args.quiet)

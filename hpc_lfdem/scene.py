@@ -47,7 +47,8 @@ SCHEMA: dict[str, dict[str, Key]] = {
         "small_area_fraction": Key(float, 0.5, 0.0, 1.0, doc="share of φ carried by small ones"),
         "phi": Key(float, 0.76, 0.0, 0.9, lo_open=True, hi_open=True, doc="area fraction"),
         "seed": Key(int, 1, 0, 2**31 - 1, doc="random seed of the initial packing"),
-        "init_file": Key(str, "", doc="HDF5 run file or .npz (x, y, radius) to start from"),
+        "init_file": Key(str, "", doc="run file (last snapshot) or .npz (position (N, 2), "
+                         "radius (N,), optional box (2,)) to start from; N, φ, box must match"),
     },
     "box": {"aspect": Key(float, 1.0, 0.1, 10.0, doc="Ly / Lx")},
     "flow": {
@@ -62,7 +63,6 @@ SCHEMA: dict[str, dict[str, Key]] = {
         "integrator": Key(str, "euler", choices=("euler", "midpoint")),
         "snapshot_every": Key(float, 0.1, 0.0, None, lo_open=True, doc="strain between snapshots"),
         "timeseries_every": Key(int, 1, 1, None, doc="steps between time-series rows"),
-        "checkpoint_every": Key(float, 0.5, 0.0, None, lo_open=True, doc="strain between checkpoints"),
         "max_steps": Key(int, 0, 0, None, doc="stop after this many steps (0: no limit)"),
         "skin": Key(float, 0.3, 0.0, 2.0, lo_open=True, doc="neighbour-list skin, in a"),
         "progress_every": Key(float, 10.0, 0.0, None, doc="seconds between progress lines"),

@@ -35,6 +35,40 @@ def provenance(comm: MPI.Comm) -> dict[str, str | int]:
             "started": datetime.datetime.now(datetime.timezone.utc).isoformat()}
 
 
+def read_initial(path: str, n: int, phi: float, lx: float,
+                 ly: float) -> tuple[np.ndarray, np.ndarray]:
+    """Positions (N, 2) and radii (N,) from a run file's last snapshot or an .npz file with
+    `position` and `radius`. Raises ValueError naming the problem when they do not fit the
+    scene (N, or a total particle area that gives another φ in the scene's box)."""
+    box = None
+    try:
+        if path.endswith(".npz"):
+            with np.load(path) as z:
+                pos, rad = np.asarray(z["position"], float), np.asarray(z["radius"], float)
+                box = tuple(z["box"]) if "box" in z else None
+        else:
+            with h5py.File(path, "r") as f:
+                last = sorted(f["snapshots"])[-1]
+                pos = f["snapshots"][last]["position"][...]
+                rad = f["snapshots"][last]["radius"][...]
+                box = (float(f["box"].attrs["Lx"]), float(f["box"].attrs["Ly"]))
+    except (OSError, KeyError, IndexError) as exc:
+        raise ValueError(f"particles.init_file = {path!r}: cannot read position/radius "
+                         f"({exc})") from None
+    if pos.shape != (n, 2) or rad.shape != (n,):
+        raise ValueError(f"particles.init_file = {path!r}: holds {len(rad)} particles, "
+                         f"particles.N = {n}")
+    if box is not None and not np.allclose(box, (lx, ly), rtol=1e-9):
+        raise ValueError(f"particles.init_file = {path!r}: its box {box[0]:.6g} x {box[1]:.6g} "
+                         f"differs from the scene's {lx:.6g} x {ly:.6g} (particles.phi, "
+                         "box.aspect, particles.N must be those of the file)")
+    got = float(np.pi * np.sum(rad**2) / (lx * ly))
+    if abs(got - phi) > 1e-6 * phi:
+        raise ValueError(f"particles.init_file = {path!r}: its radii give φ = {got:.6f} in the "
+                         f"scene's box, particles.phi = {phi}")
+    return pos % np.array([lx, ly]), rad
+
+
 class RunWriter:
     def __init__(self, path: str, sim, overwrite: bool = False):
         self.sim, self.comm = sim, sim.comm
