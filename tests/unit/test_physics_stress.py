@@ -1,0 +1,152 @@
+"""Stress control, the stress recomputed independently from the velocities, the equivalence of
+stress and rate control, and the Coulomb friction law at every contact."""
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from conftest import make_sim, scene_text
+from hpc_lfdem import assembly
+
+CONTACT = {"kn": 1e4, "mu": 1.0, "relaxation_time": 1e-3}
+REP = {"F0": 1.0, "length": 0.05}
+
+
+def dense_text(mode="stress", stress=100.0, rate=1.0, n=100, phi=0.76, contact=CONTACT):
+    return scene_text(n=n, phi=phi, ratio=1.4, mode=mode, stress=stress, rate=rate,
+                      contact=contact, repulsion=REP)
+
+
+def independent_sigma_xy(sim, sol):
+    """σ_xy from the solution's velocities, not from the engine's stresslet sums:
+    - solvent (1 + 2.5φ) γ̇;
+    - the velocity part of the lubrication stresslets and of the dashpot dipoles through the
+      reciprocal theorem S:E = −F_E·V (F_E the strain forcing at γ̇ = 1, i.e. f_rp, summed over
+      owned and ghost rows: each pair once, ghosts carrying their owners' velocities);
+    - the bare strain part γ̇ (M:E + dashpot at the affine velocity), from the engine at V = 0;
+    - spring and repulsion force dipoles −r (d ⊗ F_j)_sym,xy recomputed here from
+      sim.contacts() and F0 exp(−h/λ).
+    All times 6π/A (stress unit η0γ̇0 with 6πη0 = 1)."""
+    rate = sol.shear_rate
+    vel = -np.sum(sol.f_rp * sol.v)
+    strain = np.zeros((4, 3))
+    args = (sim.pos_all, sim.radius_all, sim.pi, sim.pj, sim.params, sim.xi)
+    coef = np.zeros((len(sim.pi), assembly.N_COEF))
+    blocks = np.zeros((sim.solver.pattern.n_blocks, 3, 3))
+    f1, f2 = np.zeros_like(sol.f_rp), np.zeros_like(sol.f_rp)
+    fn, act = np.zeros(len(sim.pi)), np.zeros(len(sim.pi), np.int8)
+    assembly.pair_terms(sim.pos_all, sim.radius_all, sim.pi, sim.pj, sim.slots, sim.params,
+                        sim.xi, blocks, f1, f2, coef, fn, act)
+    assembly.pair_stress(*args, coef, act, np.zeros_like(sol.v), 1.0, True, False, strain)
+    bare = strain[0, 1] + strain[1, 1]
+    # force dipoles
+    d = sim.pos_all[sim.pj] - sim.pos_all[sim.pi]
+    r = np.hypot(d[:, 0], d[:, 1])
+    h = r - sim.radius_all[sim.pi] - sim.radius_all[sim.pj]
+    n = d / r[:, None]
+    t = np.column_stack([-n[:, 1], n[:, 0]])
+    fj = np.zeros_like(d)
+    rep = sim.scene.repulsion
+    if rep is not None:
+        fr = np.where(h <= 0, rep.F0, rep.F0 * np.exp(-np.maximum(h, 0) / rep.length))
+        fj += fr[:, None] * n
+    if sim.scene.contact is not None:
+        c = h < 0
+        keys, state, fcn, fct = sim.contacts()
+        assert len(keys) == c.sum()
+        fj[c] += fcn[:, None] * n[c] - fct[:, None] * t[c]
+    dip = -np.sum(r * 0.5 * (n[:, 0] * fj[:, 1] + n[:, 1] * fj[:, 0]))
+    return (1 + 2.5 * sim.phi) * rate + 6 * math.pi / sim.area * (rate * bare + vel + dip)
+
+
+@pytest.mark.parametrize("stress", [10.0, 100.0])
+def test_stress_control_hits_target_every_step(stress):
+    sim = make_sim(dense_text(stress=stress))
+    rates = []
+    for k in range(40):
+        sol = sim.solve()
+        assert sol.stress_total[1] == pytest.approx(stress, rel=1e-8)
+        assert independent_sigma_xy(sim, sol) == pytest.approx(stress, rel=1e-8)
+        # the parts add up
+        parts = sol.stress_hydro + sol.stress_contact + sol.stress_repulsive
+        assert np.allclose(parts, sol.stress_total, rtol=1e-12, atol=1e-12 * stress)
+        rec = sim.step()
+        assert rec.shear_rate == sol.shear_rate
+        rates.append(sol.shear_rate)
+    assert np.std(rates) > 0          # the rate really is adjusted from step to step
+
+
+def test_rate_control_at_the_stress_controlled_rate_gives_the_stress_back():
+    """Fast variant: at one configuration, rate control at the γ̇ chosen by stress control
+    gives back σ (the stress is affine in γ̇: σ = (η_s + η_e) γ̇ + σ_ri)."""
+    sim_s = make_sim(dense_text(stress=50.0))
+    for _ in range(20):
+        sim_s.step()
+    sim_s.rebuild()            # pair list of the current positions (histories are kept)
+    sol = sim_s.solve()
+    text = dense_text(mode="rate", rate=sol.shear_rate)
+    sim_r = make_sim(text, sim_s.pos, sim_s.radius)
+    sim_r.shift = sim_s.shift
+    sim_r.rebuild()
+    # same pairs (sorted by global ids), then the same contact histories
+    assert np.array_equal(sim_r.gid_all[sim_r.pi], sim_s.gid_all[sim_s.pi])
+    assert np.array_equal(sim_r.gid_all[sim_r.pj], sim_s.gid_all[sim_s.pj])
+    sim_r.xi[:], sim_r.state[:] = sim_s.xi, sim_s.state
+    sol_r = sim_r.solve()
+    assert sol_r.shear_rate == sol.shear_rate
+    assert sol_r.stress_total[1] == pytest.approx(50.0, rel=1e-9)
+    assert np.allclose(sol_r.v[:sim_r.n], sol.v[:sim_s.n], rtol=1e-8,
+                       atol=1e-9 * np.abs(sol.v).max())
+
+
+def _check_coulomb(sim, mu):
+    """|kt ξ| ≤ μ kn |h| at every contact; sliding ⇔ at the limit. Tolerance: the gap h is a
+    difference of centre coordinates of size L ~ 30, so it carries a round-off of ~1e-15 L,
+    and contacts() (np.hypot) and the numba pair loop (sqrt of squares) round differently:
+    we allow μ kn·1e-13 L on the force, i.e. a 3e-12 uncertainty on h (it was seen at 1e-11
+    relative for h ~ 1e-5)."""
+    keys, state, fn, ft = sim.contacts()
+    kn = sim.params[5]
+    tol = mu * kn * 1e-13 * max(sim.lx, sim.ly)
+    assert np.all(fn > 0)
+    assert np.all(np.abs(ft) <= mu * fn + tol)
+    at_limit = np.abs(np.abs(ft) - mu * fn) <= tol
+    if mu > 0:
+        assert np.all(np.isin(state, (2, 3)))
+        assert np.array_equal(state == 3, at_limit)      # sliding ⇔ at the Coulomb limit
+    else:
+        assert np.all(state == 1) and np.all(ft == 0.0)
+    return state
+
+
+@pytest.mark.parametrize("mu", [0.0, 0.5, 1.0])
+def test_coulomb_limit_and_sliding_flags(mu):
+    contact = dict(CONTACT, mu=mu)
+    sim = make_sim(dense_text(stress=100.0, contact=contact))
+    seen = np.zeros(4, int)
+    for _ in range(60):
+        sim.step()
+        state = _check_coulomb(sim, mu)
+        seen += np.bincount(state, minlength=4)
+    if mu > 0:
+        assert seen[2] > 0 and seen[3] > 0       # both regimes were exercised
+    else:
+        assert seen[1] > 0
+
+
+def test_contact_force_direction_and_tangential_sign():
+    """The tangential spring opposes the relative tangential displacement of the contact
+    points: sphere 1 (above) dragged along +x relative to 0 by the shear gives a history ξ along
+    +x and a force +kt ξ on 0, −kt ξ on 1 (contacts() reports kt ξ·t for the lower id)."""
+    text = scene_text(n=2, phi=0.01, ratio=1.0, small_share=1.0, mode="rate", rate=1.0,
+                      lubrication=None, contact={"kn": 10.0, "mu": 1.0})
+    sim = make_sim(text, [[5.0, 5.0], [5.0, 6.99]], [1.0, 1.0])
+    sim.step()
+    keys, state, fn, ft = sim.contacts()
+    # t = ẑ × d with d = +y is −x; ξ along +x, so kt ξ·t < 0
+    assert keys.tolist() == [[0, 1]] and state[0] in (2, 3)
+    assert sim.xi[0, 0] > 0 and ft[0] < 0
+    sol = sim.solve()
+    assert sol.f_ri[0, 0] > 0 and sol.f_ri[1, 0] < 0
