@@ -105,13 +105,15 @@ class Simulation:
         hist = {"key": np.stack([self.gid_all[self.pi[keep]], self.gid_all[self.pj[keep]]], 1)
                 if len(self.pi) else np.zeros((0, 2), np.int64),
                 "xi": self.xi[keep], "state": self.state[keep]}
-        self.imbalance = self.domain.rebalance(self.pos[:, 1])
+        self.domain.rebalance(self.pos[:, 1])
         arrays, rows = self.domain.migrate(
             self.pos[:, 1], {"gid": self.gid, "pos": self.pos, "radius": self.radius,
                              "vel": self.vel}, {"hist": (hist_owner, hist)})
         order = np.argsort(arrays["gid"], kind="stable")
         self.gid, self.pos = arrays["gid"][order], arrays["pos"][order]
         self.radius, self.vel = arrays["radius"][order], arrays["vel"][order]
+        counts = self.comm.allgather(self.n)
+        self.imbalance = max(counts) / (sum(counts) / len(counts))
         offset = self.comm.exscan(self.n) or 0
         self.row = offset + np.arange(self.n, dtype=np.int64)
         g = self.domain.build_ghosts(self.pos, self.shift)

@@ -17,7 +17,8 @@ from hpc_lfdem.parallel.reduce import allsum, gather_sorted
 
 TIMESERIES = ("strain", "time", "dt", "shear_rate", "viscosity", "stress_total",
               "stress_contact", "stress_repulsive", "stress_hydro", "N1", "N2", "pressure",
-              "n_contacts", "n_sliding", "max_overlap", "solver_iterations", "solver_residual")
+              "n_contacts", "n_sliding", "max_overlap", "solver_iterations", "solver_residual",
+              "imbalance")
 
 
 def provenance(comm: MPI.Comm) -> dict[str, str | int]:
@@ -115,7 +116,7 @@ class RunWriter:
                "N1": st[0] - st[2], "N2": st[2], "pressure": -0.5 * (st[0] + st[2]),
                "n_contacts": n_c, "n_sliding": n_s, "max_overlap": ov,
                "solver_iterations": sim.solver.iterations,
-               "solver_residual": sim.solver.residual}
+               "solver_residual": sim.solver.residual, "imbalance": sim.imbalance}
         for k in TIMESERIES:
             self.rows[k].append(row[k])
         if len(self.rows["strain"]) >= 1024:
