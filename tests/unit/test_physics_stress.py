@@ -150,3 +150,27 @@ def test_contact_force_direction_and_tangential_sign():
     assert sim.xi[0, 0] > 0 and ft[0] < 0
     sol = sim.solve()
     assert sol.f_ri[0, 0] > 0 and sol.f_ri[1, 0] < 0
+
+
+@pytest.mark.xfail(strict=True, reason="docs/format.md says snapshot force_tangential is the "
+                   "force on j along t = ẑ×n and force_normal is spring + dashpot; "
+                   "Simulation.contacts() (which the writer stores) returns kt ξ·t, the force "
+                   "on i (the lower id), and the spring force −kn h only")
+def test_snapshot_contact_forces_follow_the_documented_convention(tmp_path):
+    import h5py
+    from hpc_lfdem.io.runfile import RunWriter
+    text = scene_text(n=2, phi=0.01, ratio=1.0, small_share=1.0, mode="rate", rate=1.0,
+                      lubrication=None, contact={"kn": 10.0, "mu": 1.0})
+    sim = make_sim(text, [[5.0, 5.0], [5.0, 6.99]], [1.0, 1.0])
+    sim.step()
+    sol = sim.solve()
+    w = RunWriter(str(tmp_path / "c.h5"), sim)
+    w.snapshot(sol)
+    w.close()
+    d = sim.pos_all[sim.pj[0]] - sim.pos_all[sim.pi[0]]
+    n = d / np.linalg.norm(d)
+    t = np.array([-n[1], n[0]])
+    f_on_j = -sim.params[6] * sim.xi[0]                 # tangential spring force on j
+    with h5py.File(tmp_path / "c.h5") as f:
+        g = f["snapshots/000000"]
+        assert g["force_tangential"][0] == pytest.approx(f_on_j @ t, rel=1e-12)
