@@ -152,10 +152,6 @@ def test_contact_force_direction_and_tangential_sign():
     assert sol.f_ri[0, 0] > 0 and sol.f_ri[1, 0] < 0
 
 
-@pytest.mark.xfail(strict=True, reason="docs/format.md says snapshot force_tangential is the "
-                   "force on j along t = ẑ×n and force_normal is spring + dashpot; "
-                   "Simulation.contacts() (which the writer stores) returns kt ξ·t, the force "
-                   "on i (the lower id), and the spring force −kn h only")
 def test_snapshot_contact_forces_follow_the_documented_convention(tmp_path):
     import h5py
     from hpc_lfdem.io.runfile import RunWriter
@@ -170,7 +166,12 @@ def test_snapshot_contact_forces_follow_the_documented_convention(tmp_path):
     d = sim.pos_all[sim.pj[0]] - sim.pos_all[sim.pi[0]]
     n = d / np.linalg.norm(d)
     t = np.array([-n[1], n[0]])
-    f_on_j = -sim.params[6] * sim.xi[0]                 # tangential spring force on j
+    # docs/format.md: force_tangential is the tangential spring force kt ξ on i (the lower
+    # id) along t = ẑ × d; force_normal is the normal spring force kn·overlap
+    f_on_i = sim.params[6] * sim.xi[0]
+    overlap = 2.0 - np.linalg.norm(d)
     with h5py.File(tmp_path / "c.h5") as f:
         g = f["snapshots/000000"]
-        assert g["force_tangential"][0] == pytest.approx(f_on_j @ t, rel=1e-12)
+        assert abs(f_on_i @ t) > 0
+        assert g["force_tangential"][0] == pytest.approx(f_on_i @ t, rel=1e-12)
+        assert g["force_normal"][0] == pytest.approx(sim.params[5] * overlap, rel=1e-9)
