@@ -106,7 +106,7 @@ def pair_stress(pos, radius, pi, pj, params, xi, coef, active, v, shear_rate, wi
     out[0] lubrication stresslets (with the M:E term if with_strain), out[1] dashpots (with
     the affine relative velocity at shear_rate), out[2] contact springs, out[3] repulsion;
     each (xx, xy, yy). Springs and repulsion only if with_springs."""
-    con_on, kn, kt, dash = params[4], params[5], params[6], params[8]
+    kn, kt, dash = params[5], params[6], params[8]
     rep_on, f0, lam = params[9], params[10], params[11]
     vp = np.zeros(6)
     s = np.zeros(3)

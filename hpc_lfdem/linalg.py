@@ -86,7 +86,8 @@ class ResistanceSolver:
         b.setArray(np.ascontiguousarray(f_owned).ravel())
         if len(ghost_rows):
             idx = (3 * ghost_rows[:, None] + np.arange(3)[None, :]).astype(PETSc.IntType).ravel()
-            b.setValues(idx, np.ascontiguousarray(f_ghost).ravel(), addv=PETSc.InsertMode.ADD_VALUES)
+            b.setValues(idx, np.ascontiguousarray(f_ghost).ravel(),
+                        addv=PETSc.InsertMode.ADD_VALUES)
         b.assemble()
         return b
 

@@ -18,7 +18,7 @@ def _relax(pos, radius, lx, ly, iters, tol):
     ncy = max(1, int(ly / cell))
     disp = np.zeros_like(pos)
     worst = 0.0
-    for it in range(iters):
+    for _ in range(iters):
         head = -np.ones(ncx * ncy, dtype=np.int64)
         nxt = -np.ones(n, dtype=np.int64)
         for k in range(n):

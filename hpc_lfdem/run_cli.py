@@ -98,5 +98,6 @@ def run(sim, writer, quiet: bool = False) -> None:
             eta = (r.strain - abs(sim.strain)) / max(strain_rate, 1e-300)
             visc = sol.stress_total[1] / sol.shear_rate if sol.shear_rate else float("nan")
             print(f"strain {sim.strain:8.4f}  rate {sol.shear_rate:9.4g}  eta {visc:9.4g}  "
-                  f"{rate:7.1f} steps/s  ETA {eta:7.0f} s  imbalance {sim.imbalance:.2f}", flush=True)
+                  f"{rate:7.1f} steps/s  ETA {eta:7.0f} s  imbalance {sim.imbalance:.2f}",
+                  flush=True)
     writer.snapshot(sim.solve())

@@ -208,7 +208,8 @@ def load(text: str | None = None, overrides: list[str] | None = None) -> Scene:
         path, value = item.split("=", 1)
         block, key = path.strip().split(".", 1)
         if block not in SCHEMA:
-            raise SceneError(f"--set {item!r}: unknown block {block!r}; blocks: {', '.join(SCHEMA)}")
+            raise SceneError(f"--set {item!r}: unknown block {block!r}; "
+                             f"blocks: {', '.join(SCHEMA)}")
         raw.setdefault(block, {})[key.strip()] = parse_value(value.strip())
     for block in raw:
         if block not in SCHEMA:
@@ -249,7 +250,8 @@ def _check_consistency(scene: Scene) -> None:
     if min(lx, ly) < 2.0 * reach + 1e-9:
         need = 2.0 * reach
         raise SceneError(f"particles.N = {p.N}: box {lx:.2f} x {ly:.2f} is smaller than twice the "
-                         f"interaction range plus skin ({need:.2f}); increase N or change box.aspect")
+                         f"interaction range plus skin ({need:.2f}); increase N or change "
+                         "box.aspect")
 
 
 def interaction_range(scene: Scene) -> float:

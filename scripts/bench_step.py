@@ -74,7 +74,8 @@ def main() -> None:
         if len(big) > 1:
             slope = np.polyfit(np.log([ns[k] for k in big]), np.log([costs[k] for k in big]), 1)[0]
             rows.append(f"# cost per step ~ N^{slope:.2f} for N >= {ns[big[0]]}")
-    rows.insert(0, f"# bench_step: phi=0.76 sigma=100 mu=1 kn=1e4 disp_max=2e-3, ranks={comm.size}, "
+    rows.insert(0, "# bench_step: phi=0.76 sigma=100 mu=1 kn=1e4 disp_max=2e-3, "
+                   f"ranks={comm.size}, "
                    f"warm-up to strain {a.warm_strain}, {a.steps} measured steps, "
                    f"median of {a.blocks} blocks")
     if comm.rank == 0:

@@ -31,7 +31,8 @@ def provenance(comm: MPI.Comm) -> dict[str, str | int]:
         commit = "unknown"
     return {"version": hpc_lfdem.__version__, "git_commit": commit,
             "petsc": ".".join(map(str, PETSc.Sys.getVersion())),
-            "mpi": MPI.Get_library_version().replace("\x00", "").strip().splitlines()[0], "ranks": comm.size,
+            "mpi": MPI.Get_library_version().replace("\x00", "").strip().splitlines()[0],
+            "ranks": comm.size,
             "command_line": " ".join(sys.argv),
             "started": datetime.datetime.now(datetime.timezone.utc).isoformat()}
 

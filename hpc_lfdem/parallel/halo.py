@@ -104,7 +104,8 @@ class SlabDomain:
         n = len(pos)
         raw = np.concatenate([pos, from_below, from_above])
         src = np.arange(n, len(raw))
-        ny = np.concatenate([np.full(len(from_below), ny_below), np.full(len(from_above), ny_above)])
+        ny = np.concatenate([np.full(len(from_below), ny_below),
+                             np.full(len(from_above), ny_above)])
         x = raw[src, 0] + ny * shift
         nx = -np.floor(x / self.lx).astype(np.int64)
         # x-periodic images of owned particles and y-ghosts

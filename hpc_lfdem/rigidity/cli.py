@@ -7,7 +7,6 @@ from __future__ import annotations
 import argparse
 import time
 
-import numpy as np
 
 from hpc_lfdem.rigidity import parallel, store
 

@@ -15,7 +15,8 @@ from numba import njit
 
 @njit(cache=True)
 def csr(n: int, ei: np.ndarray, ej: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Undirected adjacency of edges (ei, ej) (m,): returns (start (n+1,), nbr (2m,), edge (2m,))."""
+    """Undirected adjacency of edges (ei, ej) (m,).
+    Returns (start (n+1,), nbr (2m,), edge (2m,))."""
     m = ei.shape[0]
     start = np.zeros(n + 1, np.int64)
     for e in range(m):

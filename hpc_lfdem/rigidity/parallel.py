@@ -79,7 +79,7 @@ def analyse(networks: list[Network] | None, comm=None) -> list[RigidClusters] | 
     if rank == 0:
         prepared = [_prepare(net) for net in networks]
         loads = []
-        for s, (n, a, b, m, alive, ea, comp) in enumerate(prepared):
+        for s, (_n, a, _b, m, _alive, ea, comp) in enumerate(prepared):
             if ea.any():
                 w = np.bincount(comp[a[ea]], weights=m[ea])
                 loads += [(int(w[c]), s, c) for c in np.flatnonzero(w > 0)]

@@ -65,7 +65,7 @@ def independent_sigma_xy(sim, sol):
 def test_stress_control_hits_target_every_step(stress):
     sim = make_sim(dense_text(stress=stress))
     rates = []
-    for k in range(40):
+    for _ in range(40):
         sol = sim.solve()
         assert sol.stress_total[1] == pytest.approx(stress, rel=1e-8)
         assert independent_sigma_xy(sim, sol) == pytest.approx(stress, rel=1e-8)

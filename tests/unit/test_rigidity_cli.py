@@ -65,7 +65,8 @@ def test_lfdem_int_file(tmp_path):
 # VF 0.78
 #1: particle 1 label
 #2: particle 2 label
-#3: contact state (0 = no contact, 1 = frictionless contact, 2 = non-sliding frictional, 3 = sliding frictional)
+#3: contact state (0 = no contact, 1 = frictionless contact, 2 = non-sliding frictional,
+#   3 = sliding frictional)
 # 0.5 5 1.0
 0 1 2 1 0 0 -0.01 0 0 0 0 1 0 0 0 0 0
 1 2 2 1 0 0 -0.01 0 0 0 0 1 0 0 0 0 0

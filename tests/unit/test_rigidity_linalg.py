@@ -25,7 +25,8 @@ def matrix(n, i, j, bonds, rng):
             row = np.zeros(3 * n)
             for body, sign in ((a, -1.0), (b, 1.0)):
                 r = c - ref[body]
-                row[3 * body: 3 * body + 3] += sign * np.array([d[0], d[1], d[1] * r[0] - d[0] * r[1]])
+                row[3 * body: 3 * body + 3] += sign * np.array(
+                    [d[0], d[1], d[1] * r[0] - d[0] * r[1]])
             rows.append(row)
     return np.array(rows).reshape(-1, 3 * n), ref
 
