@@ -56,6 +56,8 @@ class ResistanceSolver:
     def set_pattern(self, n_owned: int, pattern: Pattern) -> None:
         """New matrix for n_owned local block rows and the given block pattern."""
         if self.A is not None:
+            if self.A.getLocalSize()[0] != 3 * n_owned:
+                self.ksp.reset()     # PETSc cannot resize a KSP's operators in place
             self.A.destroy()
         A = PETSc.Mat().create(comm=self.comm)
         A.setSizes(((3 * n_owned, None), (3 * n_owned, None)), bsize=3)

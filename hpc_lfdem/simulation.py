@@ -135,8 +135,6 @@ class Simulation:
         m = len(self.pi)
         self.slots = pattern.slots[:4 * m].reshape(4, m).T.copy()
         self.diag_slots = pattern.slots[4 * m:].copy()
-        if self.solver.A is not None and self.solver.A.getLocalSize()[0] != 3 * self.n:
-            self.solver.ksp.reset()      # PETSc cannot resize a KSP's operators in place
         self.solver.set_pattern(self.n, pattern)
         self.disp_na = np.zeros((self.n, 2))
         self.build_shift, self.build_strain = self.shift, self.strain
