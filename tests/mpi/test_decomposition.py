@@ -31,7 +31,6 @@ from hpc_lfdem.simulation import Simulation
 SCENE = ["particles.N=300", "particles.phi=0.7", "box.aspect=10", 'flow.mode="rate"',
          "run.disp_max=0.005"]
 STEPS = 220
-BAND = 0.05
 TOL = 1e-9
 
 
@@ -92,21 +91,40 @@ def watch_rebuilds(sim):
     return events
 
 
-def banded_packing(sc, band=BAND):
-    """The scene's random packing translated along y (a symmetry of the periodic box) so that
-    the periodic boundary y = 0 and the median y, where two ranks cut, both run through
-    crowded rows: particles sitting within `band` of a boundary cross it at the first
-    non-affine nudge, so a short run migrates particles across every boundary."""
+def crossing_packing(sc, size, steps, margin=0.02):
+    """The scene's random packing translated along y so that particles cross every slab
+    boundary of `size` ranks during `steps` steps. A translation along y is a symmetry of the
+    sheared periodic box (it adds a uniform x velocity), so a 1-rank pilot run from the
+    untranslated packing gives each particle's extreme y excursions; the translation chosen
+    maximises the smallest number of particles that get `margin` past a boundary, over the
+    periodic boundary y = 0 and the equal-count cuts (where the first rebuild puts them)."""
     p = sc.particles
     lx, ly = sc.box_lengths()
     pos, rad = random_packing(p.N, p.radius_ratio, p.small_area_fraction, lx, ly, p.seed)
+    pilot = Simulation(sc, MPI.COMM_SELF, initial=(pos, rad))
+    y_prev = pos[:, 1].copy()
+    dy = np.zeros(p.N)
+    lo, hi = np.zeros(p.N), np.zeros(p.N)
+    for _ in range(steps):
+        pilot.step()
+        y = np.empty(p.N)
+        y[pilot.gid] = pilot.pos[:, 1]
+        d = y - y_prev
+        dy += d - np.rint(d / ly) * ly
+        lo, hi, y_prev = np.minimum(lo, dy), np.maximum(hi, dy), y
+    pilot.solver.destroy()
     best, best_t = -1, 0.0
-    for t in pos[:, 1]:
-        y = np.sort((pos[:, 1] - t + 0.5 * band) % ly)
-        mid = y[len(y) // 2]
-        score = min(np.sum(y < band), np.sum(np.abs(y - mid) < 0.5 * band))
+    for t in np.linspace(0.0, ly, 997, endpoint=False):
+        y0 = (pos[:, 1] - t) % ly
+        score = int(np.sum((y0 + lo < -margin) | (y0 + hi > ly + margin)))
+        ys = np.sort(y0)
+        for k in range(1, size):
+            c = ys[(k * p.N) // size]
+            up = (y0 < c) & (y0 + hi > c + margin)
+            down = (y0 >= c) & (y0 + lo < c - margin)
+            score = min(score, int(np.sum(up | down)))
         if score > best:
-            best, best_t = score, t - 0.5 * band
+            best, best_t = score, t
     pos = pos.copy()
     pos[:, 1] = (pos[:, 1] - best_t) % ly
     return pos, rad
@@ -114,7 +132,7 @@ def banded_packing(sc, band=BAND):
 
 def run_pair(overrides, steps, comm):
     sc = scene.load(None, overrides)
-    initial = banded_packing(sc)
+    initial = crossing_packing(sc, comm.size, steps)
     ref = Simulation(sc, MPI.COMM_SELF, initial=initial)
     par = Simulation(sc, comm, initial=initial)
     events = watch_rebuilds(par)
@@ -185,8 +203,8 @@ def check_histories(run):
         np.testing.assert_array_equal(hr["key"], hp["key"])
         np.testing.assert_array_equal(hr["state"], hp["state"])
         if len(hr["xi"]):
-            scale = max(float(np.abs(hr["xi"]).max()), 1e-6)
-            assert float(np.abs(hr["xi"] - hp["xi"]).max()) <= TOL * scale
+            # ξ is a tangential displacement: absolute, in units of a, like positions
+            assert float(np.abs(hr["xi"] - hp["xi"]).max()) <= TOL
 
 
 def check_migration(run):
@@ -205,7 +223,9 @@ def check_migration(run):
         np.testing.assert_array_equal(own, after["owner"])
     moved = crossings(run["events"], run["size"], run["box"][1])
     print("migrations per boundary:", moved)
-    assert all(v > 0 for v in moved.values()), moved
+    travelled = moved.pop("histories")
+    assert all(v >= 1 for v in moved.values()), moved   # every boundary, the periodic one too
+    assert travelled >= 1, "no contact history travelled with a migrating particle"
 
 
 def check_wrap(run):
