@@ -27,15 +27,18 @@ def _geometry(pos, radius, i, j):
 
 
 @njit(cache=True)
-def pair_terms(pos, radius, pi, pj, slots, params, xi, blocks, f_rp, f_ri, coef, fn, active):
+def pair_terms(pos, radius, pi, pj, slots, params, xi, state, ct, blocks, f_rp, f_ri, coef, fn,
+               active):
     """Fill, for every pair: its resistance into `blocks` (unique 3×3 blocks, via slots (m, 4):
     ii, ij, ji, jj), the strain forcing at γ̇ = 1 plus the dashpot's affine term into f_rp
     (n, 3), springs and repulsion into f_ri (n, 3), lubrication coefficients into coef (m, 18),
-    the normal spring + repulsion magnitude into fn (m,), and active (m,) = 1 for contacts.
-    params: see `Params.array`."""
+    the normal spring + repulsion magnitude into fn (m,), and active (m,): 1 for contacts, 2
+    for contacts whose tangential spring is implicit (coefficient ct = kt dt; non-sliding
+    frictional contacts when ct > 0). params: see `hpc_lfdem.params.pair_params`."""
     lub_on, tangential, delta, cutoff = params[0], params[1] > 0, params[2], params[3]
-    con_on, kn, kt, dash = params[4], params[5], params[6], params[8]
+    con_on, kn, kt, mu, dash = params[4], params[5], params[6], params[7], params[8]
     rep_on, f0, lam = params[9], params[10], params[11]
+    q = np.zeros(6)
     R = np.zeros((6, 6))
     ge = np.zeros(6)
     f = np.zeros(6)
@@ -67,6 +70,9 @@ def pair_terms(pos, radius, pi, pj, slots, params, xi, blocks, f_rp, f_ri, coef,
             ge[4] -= fa * dy
             contact.spring_forces(ai, aj, dx, dy, h, xi[p, 0], xi[p, 1], kn, kt, f)
             fn[p] = -kn * h
+            if ct > 0.0 and mu > 0.0 and state[p] != contact.SLIDING:
+                contact.implicit_spring(ai, aj, dx, dy, pos[j, 1] - pos[i, 1], ct, q, R, ge)
+                active[p] = 2
         if rep_on > 0:
             fr = repulsion.magnitude(h, f0, lam)
             fn[p] += fr
@@ -100,17 +106,19 @@ def drag_blocks(radius, n_owned, diag_slots, blocks):
 
 
 @njit(cache=True)
-def pair_stress(pos, radius, pi, pj, params, xi, coef, active, v, shear_rate, with_strain,
+def pair_stress(pos, radius, pi, pj, params, xi, coef, active, ct, v, shear_rate, with_strain,
                 with_springs, out):
     """Stress sums of the pairs for non-affine velocities v (n, 3) at `shear_rate`:
-    out[0] lubrication stresslets (with the M:E term if with_strain), out[1] dashpots (with
-    the affine relative velocity at shear_rate), out[2] contact springs, out[3] repulsion;
+    out[0] lubrication stresslets (with the M:E term if with_strain), out[1] dashpots and the
+    implicit part ct·u_t of tangential springs (with the affine relative velocity at
+    shear_rate), out[2] contact springs at the current ξ, out[3] repulsion;
     each (xx, xy, yy). Springs and repulsion only if with_springs."""
     kn, kt, dash = params[5], params[6], params[8]
     rep_on, f0, lam = params[9], params[10], params[11]
     vp = np.zeros(6)
     s = np.zeros(3)
     f = np.zeros(6)
+    q = np.zeros(6)
     for p in range(len(pi)):
         i, j = pi[p], pj[p]
         dx, dy, r, h = _geometry(pos, radius, i, j)
@@ -122,11 +130,19 @@ def pair_stress(pos, radius, pi, pj, params, xi, coef, active, v, shear_rate, wi
             lubrication.stresslet(dx, dy, coef[p], vp, shear_rate if with_strain else 0.0, s)
             for k in range(3):
                 out[0, k] += s[k]
-        if active[p] == 1:
+        if active[p] >= 1:
             # dashpot force on j: −c ((v_j − v_i + γ̇ Δy e_x)·d) d
-            rel = (vp[3] - vp[0] + shear_rate * (pos[j, 1] - pos[i, 1])) * dx + (vp[4] - vp[1]) * dy
+            dyij = pos[j, 1] - pos[i, 1]
+            rel = (vp[3] - vp[0] + shear_rate * dyij) * dx + (vp[4] - vp[1]) * dy
             fj = -dash * rel
             _dipole(r, dx, dy, fj * dx, fj * dy, out, 1)
+            if active[p] == 2:
+                # implicit tangential spring part on j: −ct u_t t, u_t with the affine motion
+                contact.tangential_vector(radius[i], radius[j], dx, dy, q)
+                ut = shear_rate * (-dy * dyij + 0.5 * (radius[i] + radius[j]))
+                for k in range(6):
+                    ut += q[k] * vp[k]
+                _dipole(r, dx, dy, ct * ut * dy, -ct * ut * dx, out, 1)
             if with_springs:
                 contact.spring_forces(radius[i], radius[j], dx, dy, h, xi[p, 0], xi[p, 1],
                                       kn, kt, f)

@@ -80,6 +80,8 @@ class Simulation:
         self.shift = 0.0
         self.shear_rate = scene.flow.shear_rate if scene.flow.mode == "rate" else 0.0
         self.steps = 0
+        self.dt = 0.0
+        self.dt_next: float | None = None
         self.rebuilds = 0
         self.imbalance = 1.0
         self.solver = ResistanceSolver(comm, scene.solver.options)
@@ -173,9 +175,12 @@ class Simulation:
         return np.concatenate([values, self.domain.forward(self.ghosts, values)])
 
     # ---------------------------------------------------------------- physics
-    def solve(self, external: np.ndarray | None = None) -> Solution:
+    def solve(self, external: np.ndarray | None = None, dt: float = 0.0) -> Solution:
         """Velocities and stresses at the current positions (pos_all). `external` (n, 3):
-        optional force and torque on the owned particles (rate-independent), for checks."""
+        optional force and torque on the owned particles (rate-independent), for checks.
+        dt > 0: the tangential springs of non-sliding contacts are taken at the end of a step
+        of that length (backward Euler, stable for any dt); dt = 0: springs as they are."""
+        ct = self.params[6] * dt if self.params[4] > 0 else 0.0
         t0 = time.perf_counter()
         nb = self.solver.pattern.n_blocks
         m, n_all = len(self.pi), len(self.pos_all)
@@ -186,7 +191,8 @@ class Simulation:
         fn = np.zeros(m)
         active = np.zeros(m, dtype=np.int8)
         assembly.pair_terms(self.pos_all, self.radius_all, self.pi, self.pj, self.slots,
-                            self.params, self.xi, blocks, f_rp, f_ri, coef, fn, active)
+                            self.params, self.xi, self.state, ct, blocks, f_rp, f_ri, coef,
+                            fn, active)
         assembly.drag_blocks(self.radius, self.n, self.diag_slots, blocks)
         if external is not None:
             f_ri[:self.n] += external
@@ -202,7 +208,7 @@ class Simulation:
         s_rp = np.zeros((4, 3))
         s_ri = np.zeros((4, 3))
         args = (self.pos_all, self.radius_all, self.pi, self.pj, self.params, self.xi, coef,
-                active)
+                active, ct)
         assembly.pair_stress(*args, v_rp, 1.0, True, False, s_rp)
         assembly.pair_stress(*args, v_ri, 0.0, False, True, s_ri)
         both = allsum(self.comm, np.stack([s_rp, s_ri])) * (SIX_PI / self.area)
@@ -245,15 +251,24 @@ class Simulation:
         self.pos_all = self._positions_all(self.pos)
 
     def step(self) -> Solution:
-        """One time step; returns the solution at the start of the step (what was recorded)."""
-        sol = self.solve()
-        dt = self.time_step(sol)
+        """One time step; returns the solution at the start of the step (what was recorded).
+
+        The step length enters the solve (implicit tangential springs), so it is chosen from
+        the previous step's velocities and checked against the new ones: if the new velocities
+        allow less than 2/3 of it, the solve is repeated with the shorter step."""
+        dt = self.dt_next if self.dt_next is not None else self.time_step(self.solve())
+        half = 0.5 if self.scene.run.integrator == "midpoint" else 1.0
+        sol = self.solve(dt=half * dt)
+        allowed = self.time_step(sol)
+        if dt > 1.5 * allowed:
+            dt = allowed
+            sol = self.solve(dt=half * dt)
         pos0, xi0 = self.pos.copy(), self.xi.copy()
         shift0, pos_all0 = self.shift, self.pos_all
         use = sol
         if self.scene.run.integrator == "midpoint":
             self._advance(pos0, pos_all0, sol, 0.5 * dt, shift0)
-            use = self.solve()
+            use = self.solve(dt=0.5 * dt)
             self.xi[:] = xi0
             pos_mid = self.pos_all
             self._advance(pos0, pos_mid, use, dt, shift0)
@@ -264,6 +279,7 @@ class Simulation:
         self.strain += use.shear_rate * dt
         self.time += dt
         self.dt = dt
+        self.dt_next = self.time_step(use)
         self.steps += 1
         self._maybe_rebuild()
         return sol

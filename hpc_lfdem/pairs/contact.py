@@ -44,6 +44,31 @@ def dashpot_resistance(dx, dy, coeff, R):
 
 
 @njit(cache=True)
+def tangential_vector(ai, aj, dx, dy, q):
+    """q (6,) with q·V = tangential relative velocity of the contact points along t = ẑ × d
+    (V = (U_i, Ω_i, U_j, Ω_j)): t·(U_j − U_i) − a_i Ω_i − a_j Ω_j."""
+    tx, ty = -dy, dx
+    q[0], q[1], q[2] = -tx, -ty, -ai
+    q[3], q[4], q[5] = tx, ty, -aj
+
+
+@njit(cache=True)
+def implicit_spring(ai, aj, dx, dy, dyij, coeff, q, R, ge):
+    """Backward-Euler tangential spring of a non-sliding contact: the spring force at the end
+    of the step, kt (ξ + u_t dt), has a part kt dt u_t linear in the velocities; it enters the
+    resistance as coeff q qᵀ (coeff = kt dt) and, for the affine motion at γ̇ = 1
+    (u_t∞ = t_x (y_j − y_i) + (a_i + a_j)/2), the strain forcing ge (6,). Explicit springs are
+    unstable once dt exceeds twice the contact's rotational relaxation time."""
+    tangential_vector(ai, aj, dx, dy, q)
+    for a in range(6):
+        for b in range(6):
+            R[a, b] += coeff * q[a] * q[b]
+    ut_inf = -dy * dyij + 0.5 * (ai + aj)
+    for a in range(6):
+        ge[a] -= coeff * ut_inf * q[a]
+
+
+@njit(cache=True)
 def update_history(a0, a1, dx, dy, h, xi, v, affine_dvx, dt, kn, kt, mu):
     """Advance the tangential history xi (2,) by the tangential relative displacement of the
     contact points over dt, project it on the current tangent line and apply the Coulomb

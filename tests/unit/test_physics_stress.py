@@ -28,7 +28,9 @@ def independent_sigma_xy(sim, sol):
     - the bare strain part γ̇ (M:E + dashpot at the affine velocity), from the engine at V = 0;
     - spring and repulsion force dipoles −r (d ⊗ F_j)_sym,xy recomputed here from
       sim.contacts() and F0 exp(−h/λ).
-    All times 6π/A (stress unit η0γ̇0 with 6πη0 = 1)."""
+    All times 6π/A (stress unit η0γ̇0 with 6πη0 = 1). For sim.solve() with the springs as
+    they are (dt = 0); the implicit tangential spring's dipole uses the centre distance r
+    as lever while its strain forcing uses the contact points, equal only to O(overlap)."""
     rate = sol.shear_rate
     vel = -np.sum(sol.f_rp * sol.v)
     strain = np.zeros((4, 3))
@@ -38,8 +40,8 @@ def independent_sigma_xy(sim, sol):
     f1, f2 = np.zeros_like(sol.f_rp), np.zeros_like(sol.f_rp)
     fn, act = np.zeros(len(sim.pi)), np.zeros(len(sim.pi), np.int8)
     assembly.pair_terms(sim.pos_all, sim.radius_all, sim.pi, sim.pj, sim.slots, sim.params,
-                        sim.xi, blocks, f1, f2, coef, fn, act)
-    assembly.pair_stress(*args, coef, act, np.zeros_like(sol.v), 1.0, True, False, strain)
+                        sim.xi, sim.state, 0.0, blocks, f1, f2, coef, fn, act)
+    assembly.pair_stress(*args, coef, act, 0.0, np.zeros_like(sol.v), 1.0, True, False, strain)
     bare = strain[0, 1] + strain[1, 1]
     # force dipoles
     d = sim.pos_all[sim.pj] - sim.pos_all[sim.pi]
@@ -72,9 +74,11 @@ def test_stress_control_hits_target_every_step(stress):
         # the parts add up
         parts = sol.stress_hydro + sol.stress_contact + sol.stress_repulsive
         assert np.allclose(parts, sol.stress_total, rtol=1e-12, atol=1e-12 * stress)
-        rec = sim.step()
-        assert rec.shear_rate == sol.shear_rate
-        rates.append(sol.shear_rate)
+        rec = sim.step()          # the step's own solve (implicit tangential springs)
+        assert rec.stress_total[1] == pytest.approx(stress, rel=1e-8)
+        parts = rec.stress_hydro + rec.stress_contact + rec.stress_repulsive
+        assert np.allclose(parts, rec.stress_total, rtol=1e-12, atol=1e-12 * stress)
+        rates.append(rec.shear_rate)
     assert np.std(rates) > 0          # the rate really is adjusted from step to step
 
 

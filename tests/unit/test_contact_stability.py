@@ -1,0 +1,53 @@
+"""Stability of the tangential contact spring at the adaptive time step.
+
+A stuck contact relaxes its tangential spring through the rotation of the two spheres, an
+overdamped mode with time τ = ζ/k (rotational resistance over spring stiffness, here a few
+1e-4). The adaptive step (disp_max over the largest velocity) can be several τ: explicit Euler
+then multiplies ξ by (1 − dt/τ) < −1 each step (sign flips, growth until the Coulomb limit, a
+spurious sliding contact). The engine takes the spring at the end of the step (backward
+Euler): ξ → ξ / (1 + dt/τ), monotonic for any dt."""
+import numpy as np
+
+from conftest import make_sim, scene_text
+
+
+def _stuck_pair(xi0):
+    text = scene_text(n=2, phi=0.002, ratio=1.0, small_share=1.0, mode="rate", rate=1e-9,
+                      lubrication="normal", contact={"kn": 1e4, "mu": 10.0},
+                      extra="[run]\ndisp_max = 0.1\n")
+    # overlap 0.01 along x; the squeeze lubrication (1/δ in contact) keeps the normal mode slow
+    sim = make_sim(text, [[20.0, 20.0], [21.99, 20.0]], [1.0, 1.0])
+    t = np.array([0.0, 1.0])            # tangent ẑ × d for d = +x
+    sim.xi[0] = xi0 * t
+    sim.state[0] = 2
+    return sim, t
+
+
+def test_stuck_contact_spring_relaxes_monotonically_at_large_steps():
+    sim, t = _stuck_pair(1e-2)
+    # rotational relaxation with drag only (the normal model adds no rotational lubrication):
+    # torque kt a ξ against the rotational drag 4a³/3 of each sphere, τ ≤ (4/3)/kt
+    tau = (4.0 / 3.0) / sim.params[6]
+    values, dts = [sim.xi[0] @ t], []
+    for _ in range(8):
+        sim.step()
+        if sim.state[0] == 0:      # the normal spring has pushed the pair apart: done
+            break
+        values.append(sim.xi[0] @ t)
+        dts.append(sim.dt)
+        assert sim.state[0] == 2   # never pushed to the Coulomb limit
+    assert len(dts) >= 1 and dts[0] > 2.0 * tau   # long enough to destabilise explicit Euler
+    assert np.all(np.array(values) > 0)           # no sign flip
+    assert np.all(np.diff(values) < 0)            # strictly decreasing
+
+
+def test_explicit_spring_at_the_same_step_would_flip():
+    """The same pair solved with the springs as they are (dt = 0 in the solve): one step of
+    the contact points' relative tangential velocity carries ξ past −ξ0 (flip and growth),
+    showing that the test above can fail."""
+    sim, t = _stuck_pair(1e-2)
+    sol = sim.solve(dt=0.0)
+    dt = sim.time_step(sol)
+    v = sol.v
+    u_t = t @ (v[1, :2] - v[0, :2]) - v[0, 2] - v[1, 2]     # radii 1, no flow (γ̇ = 1e-9)
+    assert 1e-2 + u_t * dt < -1e-2
