@@ -137,12 +137,6 @@ class Simulation:
         m = len(self.pi)
         self.slots = pattern.slots[:4 * m].reshape(4, m).T.copy()
         self.diag_slots = pattern.slots[4 * m:].copy()
-        # A rank whose row count changed needs a new KSP, but KSPReset is collective: decide
-        # on all ranks together (a rank-local reset deadlocks on 3+ ranks) and start fresh.
-        resized = self.solver.A is not None and self.solver.A.getLocalSize()[0] != 3 * self.n
-        if self.comm.allreduce(resized, op=MPI.LOR):
-            self.solver.destroy()
-            self.solver = ResistanceSolver(self.comm, self.scene.solver.options)
         self.solver.set_pattern(self.n, pattern)
         self.disp_na = np.zeros((self.n, 2))
         self.build_shift, self.build_strain = self.shift, self.strain
