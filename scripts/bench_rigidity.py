@@ -59,9 +59,14 @@ def main(argv=None) -> int:
              f"{'n_red':>6}"]
     rows = []
     if args.run:
+        lines[0] += "; contact networks of the run files' snapshots, median over snapshots"
+        per_n: dict[int, list] = {}
         for n, i, j, bonds in networks_from_runs(args.run):
             ms, r = time_one(n, i, j, bonds=bonds, repeats=args.repeats)
-            rows.append((n, i.size, ms, r))
+            per_n.setdefault(n, []).append((n, i.size, ms, r))
+        for n in sorted(per_n):
+            per = sorted(per_n[n], key=lambda t: t[2])
+            rows.append(per[len(per) // 2])
     else:
         lines[0] += (f"; generated: phi={args.phi} z={args.z} sliding={args.sliding}, "
                      f"median over {args.seeds} networks")
@@ -75,7 +80,7 @@ def main(argv=None) -> int:
     for n, m, ms, r in rows:
         lines.append(f"{n:>6} {m:>7} {ms:>9.2f} {ms / n * 1000:>9.2f} {r.largest:>8} "
                      f"{r.m_rig:>6.3f} {r.n_redundant:>6}")
-    if len(rows) >= 2 and not args.run:
+    if len(rows) >= 2:
         ns = np.array([t[0] for t in rows], float)
         ms = np.array([t[2] for t in rows])
         slope = np.polyfit(np.log(ns), np.log(ms), 1)[0]
