@@ -18,6 +18,7 @@ CANDIDATES = {
     "mumps-cholesky": "-ksp_type preonly -pc_type cholesky -pc_factor_mat_solver_type mumps",
     "mumps-cholesky-metis": "-ksp_type preonly -pc_type cholesky "
                             "-pc_factor_mat_solver_type mumps -mat_mumps_icntl_7 5",
+    "mumps-lu": "-ksp_type preonly -pc_type lu -pc_factor_mat_solver_type mumps",
     "cholmod": "-ksp_type preonly -pc_type cholesky -pc_factor_mat_solver_type cholmod",
     "petsc-cholesky-nd": "-ksp_type preonly -pc_type cholesky -pc_factor_mat_solver_type petsc "
                          "-pc_factor_mat_ordering_type nd",
@@ -37,6 +38,7 @@ def main() -> None:
     ap.add_argument("--repeats", type=int, default=5)
     ap.add_argument("--warmup-steps", type=int, default=100)
     ap.add_argument("--out", default="bench_results/solver.txt")
+    ap.add_argument("--only", nargs="+", help="candidate names to run (default: all)")
     a = ap.parse_args()
     comm = MPI.COMM_WORLD
     lines = [f"# resistance solve: factorisation/set-up + 2 solves per step, median of "
@@ -49,7 +51,7 @@ def main() -> None:
             sim.step()
         ref = None
         for name, opts in CANDIDATES.items():
-            if comm.size > 1 and name in SERIAL_ONLY:
+            if (comm.size > 1 and name in SERIAL_ONLY) or (a.only and name not in a.only):
                 continue
             s2 = scene.load(sc.text, [f'solver.options="{opts}"'])
             sim.scene = s2
