@@ -19,6 +19,8 @@ CANDIDATES = {
     "mumps-cholesky-metis": "-ksp_type preonly -pc_type cholesky "
                             "-pc_factor_mat_solver_type mumps -mat_mumps_icntl_7 5",
     "mumps-lu": "-ksp_type preonly -pc_type lu -pc_factor_mat_solver_type mumps",
+    "cg-bjacobi-cholesky": "-ksp_type cg -pc_type bjacobi -sub_pc_type cholesky "
+                           "-sub_pc_factor_mat_solver_type mumps -ksp_rtol 1e-12",
     "cholmod": "-ksp_type preonly -pc_type cholesky -pc_factor_mat_solver_type cholmod",
     "petsc-cholesky-nd": "-ksp_type preonly -pc_type cholesky -pc_factor_mat_solver_type petsc "
                          "-pc_factor_mat_ordering_type nd",
