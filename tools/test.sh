@@ -11,6 +11,8 @@ mpiflags="--oversubscribe"
 [ "$(id -u)" -eq 0 ] && export OMPI_ALLOW_RUN_AS_ROOT=1 OMPI_ALLOW_RUN_AS_ROOT_CONFIRM=1
 cd "$here"
 echo "== serial suite"
-"$py" -m pytest tests/unit "$@"
+# llvmlite's own DeprecationWarning (Debian's numba 0.56 on Python 3.11) is not ours to fix
+"$py" -m pytest -W "ignore:path is deprecated" tests/unit "$@"
 echo "== two-rank suite (mpirun -n 2)"
-mpirun -n 2 $mpiflags "$py" -m mpi4py -m pytest tests/mpi "$@"
+mpirun -n 2 $mpiflags "$py" -m mpi4py -m pytest --color=no -W "ignore:path is deprecated" \
+  tests/mpi "$@"
