@@ -17,6 +17,7 @@ from mpi4py import MPI
 
 from hpc_lfdem import assembly, box
 from hpc_lfdem.linalg import Pattern, ResistanceSolver
+from hpc_lfdem.neighbors import pair_list
 from hpc_lfdem.packing import random_packing
 from hpc_lfdem.parallel.halo import SlabDomain
 from hpc_lfdem.parallel.reduce import allmax, allsum
@@ -124,7 +125,6 @@ class Simulation:
         self.radius_all = np.concatenate([self.radius, self.domain.forward(g, self.radius)])
         self.row_all = np.concatenate([self.row, self.domain.forward(g, self.row)])
         self.pos_all = self._positions_all(self.pos)
-        from hpc_lfdem.neighbors import pair_list
         lub_cut = self.params[3] if self.params[0] else 0.0
         other = 10.0 * self.params[11] if self.params[9] else 0.0
         self.pi, self.pj = pair_list(self.pos_all, self.radius_all, self.gid_all, self.n,
