@@ -4,8 +4,8 @@
 set -euo pipefail
 here=$(cd "$(dirname "$0")/.." && pwd)
 venv="$here/.venv"
-petsc_dir=/usr/lib/petscdir/petsc3.18/x86_64-linux-gnu-real
-pkgs="python3-petsc4py python3-mpi4py python3-h5py-mpi python3-numba python3-pytest python3-venv openmpi-bin"
+pkgs="python3-petsc4py python3-mpi4py python3-h5py-mpi python3-numba python3-pytest python3-venv
+      python3-setuptools python3-wheel openmpi-bin"
 missing=""
 for p in $pkgs; do dpkg -s "$p" >/dev/null 2>&1 || missing="$missing $p"; done
 if [ -n "$missing" ]; then
@@ -18,8 +18,11 @@ if [ ! -x "$venv/bin/python" ]; then
   echo "[setup] creating $venv" >&2
   /usr/bin/python3 -m venv --system-site-packages "$venv"
 fi
+# Debian's real-number PETSc build (petsc4py finds its module through PETSC_DIR)
+petsc_dir=$(ls -d /usr/lib/petscdir/petsc3.*/*-linux-gnu-real 2>/dev/null | sort | tail -n 1)
+[ -n "$petsc_dir" ] || { echo "[setup] no real-number PETSc under /usr/lib/petscdir" >&2; exit 1; }
 site=$("$venv/bin/python" -c 'import sysconfig; print(sysconfig.get_paths()["purelib"])')
-# petsc4py is found through PETSC_DIR; pin Debian's real-number PETSc 3.18 unless the user set one.
+# A user's PETSC_DIR wins; otherwise Debian's real-number build.
 echo "import os, sys; d = os.environ.get('PETSC_DIR') or '$petsc_dir'; sys.path.append(os.path.join(d, 'lib/python3/dist-packages'))" > "$site/hpc_lfdem_petsc.pth"
 if ! (cd / && "$venv/bin/python" -c "import hpc_lfdem") >/dev/null 2>&1; then
   echo "[setup] installing hpc_lfdem (editable, no dependency downloads)" >&2
