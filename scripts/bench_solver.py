@@ -18,6 +18,13 @@ CANDIDATES = {
     "mumps-cholesky": "-ksp_type preonly -pc_type cholesky -pc_factor_mat_solver_type mumps",
     "mumps-cholesky-metis": "-ksp_type preonly -pc_type cholesky "
                             "-pc_factor_mat_solver_type mumps -mat_mumps_icntl_7 5",
+    "mumps-cholesky-noscalapack": "-ksp_type preonly -pc_type cholesky "
+                                  "-pc_factor_mat_solver_type mumps -mat_mumps_icntl_13 1",
+    "mumps-cholesky-scotch": "-ksp_type preonly -pc_type cholesky "
+                             "-pc_factor_mat_solver_type mumps -mat_mumps_icntl_7 3",
+    "mumps-cholesky-pord": "-ksp_type preonly -pc_type cholesky "
+                           "-pc_factor_mat_solver_type mumps -mat_mumps_icntl_7 4",
+    "superlu_dist-lu": "-ksp_type preonly -pc_type lu -pc_factor_mat_solver_type superlu_dist",
     "mumps-lu": "-ksp_type preonly -pc_type lu -pc_factor_mat_solver_type mumps",
     "cg-bjacobi-cholesky": "-ksp_type cg -pc_type bjacobi -sub_pc_type cholesky "
                            "-sub_pc_factor_mat_solver_type mumps -ksp_rtol 1e-12",
