@@ -3,6 +3,7 @@ from __future__ import annotations
 
 import argparse
 import os
+import signal
 import sys
 import time
 
@@ -67,13 +68,30 @@ def main(args: argparse.Namespace) -> int:
     from hpc_lfdem.simulation import Simulation
     sim = Simulation(sc, comm, initial=initial)
     writer = RunWriter(out, sim, overwrite=True)
+    # A batch system's SIGTERM (time limit, preemption) ends the run between two steps and
+    # closes the file cleanly; Python runs the handler between HDF5 calls, never inside one.
+    previous = signal.signal(signal.SIGTERM, _terminate)
     try:
         run(sim, writer, quiet=args.quiet)
+    except Terminated:
+        if comm.rank == 0:
+            print(f"hpc-lfdem run: terminated by SIGTERM at strain {sim.strain:.4f}; "
+                  f"results so far: {os.path.abspath(out)}", file=sys.stderr)
+        return 128 + signal.SIGTERM
     finally:
         writer.close()
+        signal.signal(signal.SIGTERM, previous)
     if comm.rank == 0:
         print(f"results: {os.path.abspath(out)}")
     return 0
+
+
+class Terminated(Exception):
+    """The run received SIGTERM."""
+
+
+def _terminate(signum, frame):
+    raise Terminated(signum)
 
 
 def run(sim, writer, quiet: bool = False) -> None:

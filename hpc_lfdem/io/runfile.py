@@ -122,6 +122,7 @@ class RunWriter:
             self.rows[k].append(row[k])
         if len(self.rows["strain"]) >= 1024:
             self.flush_rows()
+            self.f.flush()
 
     def flush_rows(self) -> None:
         if self.f is None or not self.rows["strain"]:
@@ -134,6 +135,7 @@ class RunWriter:
             self.rows[k] = []
 
     def snapshot(self, sol) -> None:
+        """Write one snapshot (every rank calls; rank 0 writes) and flush the file."""
         sim = self.sim
         vel = sol.v[:sim.n].copy()
         vel[:, 0] += sol.shear_rate * sim.pos[:, 1]
@@ -145,7 +147,11 @@ class RunWriter:
         cons = gather_sorted(self.comm, keys, state, fn, ft)
         if self.comm.rank != 0:
             return
-        g = self.f["snapshots"].create_group(f"{self.n_snapshots:06d}")
+        # Written aside and moved into /snapshots when complete, so a run killed mid-write
+        # leaves no half snapshot where readers look (only /snapshot_incomplete).
+        if "snapshot_incomplete" in self.f:
+            del self.f["snapshot_incomplete"]
+        g = self.f.create_group("snapshot_incomplete")
         _, pos, rad, vel = parts
         g["position"], g["radius"] = pos, rad
         g["velocity"], g["omega"] = vel[:, :2], vel[:, 2]
@@ -156,6 +162,7 @@ class RunWriter:
         for name, val in (("strain", sim.strain), ("time", sim.time),
                           ("shear_shift", sim.shift % sim.lx), ("step", sim.steps)):
             g.attrs[name] = val
+        self.f.move("snapshot_incomplete", f"snapshots/{self.n_snapshots:06d}")
         self.n_snapshots += 1
         self.flush_rows()
         self.f.flush()
