@@ -253,7 +253,7 @@ class Simulation:
         dt = self.dt_next if self.dt_next is not None else self.time_step(self.solve())
         half = 0.5 if self.scene.run.integrator == "midpoint" else 1.0
         sol = self.solve(dt=half * dt)
-        allowed = self.time_step(sol)
+        allowed, allowed_for = self.time_step(sol), sol
         if dt > 1.5 * allowed:
             dt = allowed
             sol = self.solve(dt=half * dt)
@@ -273,7 +273,7 @@ class Simulation:
         self.strain += use.shear_rate * dt
         self.time += dt
         self.dt = dt
-        self.dt_next = self.time_step(use)
+        self.dt_next = allowed if use is allowed_for else self.time_step(use)
         self.steps += 1
         self._maybe_rebuild()
         return sol
