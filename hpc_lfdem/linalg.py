@@ -73,7 +73,6 @@ class ResistanceSolver:
         self.fill(np.zeros((pattern.n_blocks, 3, 3)))
         self.ksp.setOperators(A)
         self.ksp.setFromOptions()
-        self.rstart = A.getOwnershipRange()[0] // 3
 
     def fill(self, blocks: np.ndarray) -> None:
         """Set the matrix to the unique blocks (n_blocks, 3, 3) of the pattern."""

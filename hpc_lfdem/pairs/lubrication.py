@@ -16,7 +16,6 @@ from __future__ import annotations
 
 import math
 
-import numpy as np
 from numba import njit
 
 # --- dimensionless g-functions (JO 1984, Jeffrey 1992); l = λ ---
@@ -201,14 +200,3 @@ def stresslet(dx, dy, c, v, shear_rate, s):
     s[1] += xm * dx * dy + ym * (1.0 - 4.0 * nen * nen)
     s[2] += xm * dy * dy + ym * (2.0 * nen - 4.0 * dy * dy * nen)
 
-
-def pair_matrices(a0: float, a1: float, dx: float, dy: float, h: float, tangential: bool,
-                  delta: float) -> tuple[np.ndarray, np.ndarray]:
-    """(R (6,6), GE (6,)) of one pair, for tests and checks."""
-    c = np.zeros(18)
-    coefficients(a0, a1, h, tangential, delta, c)
-    R = np.zeros((6, 6))
-    ge = np.zeros(6)
-    resistance(dx, dy, c, R)
-    strain_forcing(dx, dy, c, ge)
-    return R, ge

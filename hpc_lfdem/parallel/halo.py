@@ -28,8 +28,6 @@ class Ghosts:
     ny: np.ndarray
     send_up: np.ndarray       # owned indices sent to the rank above
     send_down: np.ndarray
-    n_from_below: int
-    n_from_above: int
 
     @property
     def n(self) -> int:
@@ -118,8 +116,7 @@ class SlabDomain:
         src = np.concatenate([src, base_src[left], base_src[right]])
         nx = np.concatenate([nx, base_nx[left] + 1, base_nx[right] - 1])
         ny = np.concatenate([ny, base_ny[left], base_ny[right]])
-        return Ghosts(src, nx, ny.astype(np.int64), send_up, send_down,
-                      len(from_below), len(from_above))
+        return Ghosts(src, nx, ny.astype(np.int64), send_up, send_down)
 
     def forward(self, g: Ghosts, values: np.ndarray) -> np.ndarray:
         """Ghost copies of per-particle owned values (raw, no image offsets)."""
