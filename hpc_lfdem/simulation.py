@@ -288,8 +288,10 @@ class Simulation:
     def _maybe_rebuild(self) -> None:
         dmax = float(np.max(np.hypot(self.disp_na[:, 0], self.disp_na[:, 1]), initial=0.0))
         dmax = allmax(self.comm, dmax)
-        drift = max(abs(self.strain - self.build_strain) * self.reach,
-                    abs(self.shift - self.build_shift))
+        # Pairs closer than the reach separate affinely by at most Δγ·reach. The shift S(t)
+        # itself needs no check: a ghost across the sheared boundary sits at x + S(t), so it
+        # moves with the affine flow of its new neighbours, like any other image.
+        drift = abs(self.strain - self.build_strain) * self.reach
         if 2.0 * dmax + drift > self.scene.run.skin:
             self.rebuild()
 

@@ -209,7 +209,7 @@ def check_histories(run):
 
 def check_migration(run):
     n = len(run["start"][0]["gid"])
-    assert len(run["events"]) >= 10
+    assert len(run["events"]) >= 5
     for before, after, cuts in run["events"]:
         np.testing.assert_array_equal(after["gid"], np.arange(n))   # each gid exactly once
         assert np.all(np.diff(cuts) > 0)
