@@ -104,3 +104,45 @@ def test_shear_work_non_negative_without_stored_energy():
         sol = sim.step()
         assert sol.shear_rate > 0.0
         assert sol.stress_total[1] * sol.shear_rate > 0.0
+
+
+SOLVERS = {
+    "default": ("", "sbaij"),
+    "aij-mumps": ("-ksp_type preonly -pc_type cholesky -pc_factor_mat_solver_type mumps",
+                  "aij"),
+    "cholmod": ("-ksp_type preonly -pc_type cholesky -pc_factor_mat_solver_type cholmod",
+                "aij"),
+    "cg-icc": ("-ksp_type cg -pc_type icc -ksp_rtol 1e-13", "aij"),
+    "sbaij-cg-jacobi": ("-ksp_type cg -pc_type jacobi -ksp_rtol 1e-13 -ksp_max_it 20000 "
+                        "-mat_type sbaij", "sbaij"),
+}
+
+
+def test_solver_choices_agree():
+    """The matrix type follows the solver (SBAIJ for the default MUMPS Cholesky, AIJ for
+    solvers chosen in the options, `-mat_type` wins) and every choice gives the same
+    velocities and stress at the same configuration."""
+    from petsc4py import PETSc
+    from hpc_lfdem.linalg import PREFIX
+    n, phi, seed = CASES[1]
+    ref = None
+    for name, (opts, mat) in SOLVERS.items():
+        for k in list(PETSc.Options().getAll()):
+            if k.startswith(PREFIX):
+                PETSc.Options().delValue(k)
+        text = scene_text(n=n, phi=phi, ratio=1.4, mode="stress", stress=10.0, **DENSE)
+        sim = make_sim(text, overrides=[f"particles.seed={seed}",
+                                        f'solver.options="{opts}"'])
+        for _ in range(3):
+            sim.step()
+        assert sim.solver.describe().startswith(f"seq{mat}:"), (name, sim.solver.describe())
+        sol = sim.solve()
+        if ref is None:
+            ref = sol
+            continue
+        scale = np.abs(ref.v).max()
+        assert np.abs(sol.v - ref.v).max() <= 1e-8 * scale, name
+        assert abs(sol.shear_rate - ref.shear_rate) <= 1e-8 * abs(ref.shear_rate), name
+    for k in list(PETSc.Options().getAll()):
+        if k.startswith(PREFIX):
+            PETSc.Options().delValue(k)
