@@ -52,15 +52,13 @@ class ResistanceSolver:
         self.comm = comm
         opts = PETSc.Options(PREFIX)
         given = _parse_options(options)
+        _apply([])          # the database now holds only the user's own (PETSC_OPTIONS) options
         # The default is a whole solver: it applies only when neither the scene nor
         # PETSC_OPTIONS chooses the KSP or PC (a half-default, e.g. ICC with MUMPS, fails).
         chosen = {k for k, _ in given} | {k for k in ("ksp_type", "pc_type") if opts.hasName(k)}
         default = not chosen & {"ksp_type", "pc_type"}
-        if default:
-            for k, v in _parse_options(DEFAULT_OPTIONS):
-                opts[k] = v
-        for k, v in given:
-            opts[k] = v
+        self.options = (_parse_options(DEFAULT_OPTIONS) if default else []) + given
+        _apply(self.options)
         self.mat_type = opts.getString("mat_type", "sbaij" if default else "aij")
         self.ksp = PETSc.KSP().create(comm=comm)
         self.ksp.setOptionsPrefix(PREFIX)
@@ -94,6 +92,7 @@ class ResistanceSolver:
             self.csr = (None, pattern.indptr, pattern.cols, pattern.rowmap)
         self.fill(np.zeros((pattern.n_blocks, 3, 3)))
         self.ksp.setOperators(A)
+        _apply(self.options)    # the factor, made at the next solve, reads them (MUMPS ICNTL)
         self.ksp.setFromOptions()
 
     def fill(self, blocks: np.ndarray) -> None:
@@ -155,6 +154,27 @@ class ResistanceSolver:
         self.ksp.destroy()
         if self.A is not None:
             self.A.destroy()
+
+
+# Options this module put into PETSc's (process-wide) database, with the values they replaced,
+# so that one run's scene options never leak into the next solver made in the same process.
+_INSERTED: dict[str, str | None] = {}
+
+
+def _apply(pairs: list[tuple[str, str]]) -> None:
+    """Put (key, value) pairs under PREFIX into PETSc's database, after undoing earlier ones."""
+    db = PETSc.Options(PREFIX)
+    for k, before in _INSERTED.items():
+        if before is None:
+            if db.hasName(k):
+                db.delValue(k)
+        else:
+            db[k] = before
+    _INSERTED.clear()
+    for k, v in pairs:
+        if k not in _INSERTED:
+            _INSERTED[k] = db.getString(k) if db.hasName(k) else None
+        db[k] = v
 
 
 def _parse_options(text: str) -> list[tuple[str, str]]:

@@ -64,11 +64,7 @@ def main() -> None:
                 continue
             s2 = scene.load(sc.text, [f'solver.options="{opts}"'])
             sim.scene = s2
-            from hpc_lfdem.linalg import PREFIX, ResistanceSolver
-            from petsc4py import PETSc
-            for k in list(PETSc.Options().getAll()):
-                if k.startswith(PREFIX):
-                    PETSc.Options().delValue(k)
+            from hpc_lfdem.linalg import ResistanceSolver
             sim.solver.destroy()
             sim.solver = ResistanceSolver(comm, opts)
             try:

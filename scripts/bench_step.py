@@ -16,8 +16,13 @@ import argparse
 import os
 import time
 
-import numpy as np
-from mpi4py import MPI
+# one core per rank: threaded BLAS inside MUMPS would use the other core ("one core" in the
+# issue's LF-DEM reference), so pin before numpy and PETSc load their libraries
+for _var in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"):
+    os.environ.setdefault(_var, "1")
+
+import numpy as np  # noqa: E402
+from mpi4py import MPI  # noqa: E402
 
 
 def measure(n: int, warm_strain: float, steps: int, blocks: int, extra: list[str], comm):

@@ -121,15 +121,13 @@ SOLVERS = {
 def test_solver_choices_agree():
     """The matrix type follows the solver (SBAIJ for the default MUMPS Cholesky, AIJ for
     solvers chosen in the options, `-mat_type` wins) and every choice gives the same
-    velocities and stress at the same configuration."""
+    velocities and stress at the same configuration. Solvers are made one after the other in
+    this process, as in the benchmarks, so this also checks that options do not leak."""
     from petsc4py import PETSc
     from hpc_lfdem.linalg import PREFIX
     n, phi, seed = CASES[1]
     ref = None
     for name, (opts, mat) in SOLVERS.items():
-        for k in list(PETSc.Options().getAll()):
-            if k.startswith(PREFIX):
-                PETSc.Options().delValue(k)
         text = scene_text(n=n, phi=phi, ratio=1.4, mode="stress", stress=10.0, **DENSE)
         sim = make_sim(text, overrides=[f"particles.seed={seed}",
                                         f'solver.options="{opts}"'])
@@ -143,6 +141,8 @@ def test_solver_choices_agree():
         scale = np.abs(ref.v).max()
         assert np.abs(sol.v - ref.v).max() <= 1e-8 * scale, name
         assert abs(sol.shear_rate - ref.shear_rate) <= 1e-8 * abs(ref.shear_rate), name
-    for k in list(PETSc.Options().getAll()):
-        if k.startswith(PREFIX):
-            PETSc.Options().delValue(k)
+    # options do not leak from one solver to the next made in the same process
+    sim = make_sim(scene_text(n=n, phi=phi, ratio=1.4, **DENSE),
+                   overrides=[f"particles.seed={seed}"])
+    assert sim.solver.describe() == "seqsbaij:preonly+cholesky(mumps)"
+    assert not any(k.startswith(PREFIX) and "cg" in v for k, v in PETSc.Options().getAll().items())
