@@ -196,7 +196,7 @@ class Simulation:
         b_rp = s.rhs(self.n, grow, f_rp[:self.n], f_rp[self.n:])
         b_ri = s.rhs(self.n, grow, f_ri[:self.n], f_ri[self.n:])
         t1 = time.perf_counter()
-        x_rp, x_ri = s.solve(b_rp), s.solve(b_ri)
+        x_rp, x_ri = s.solve_both(b_rp, b_ri)
         t2 = time.perf_counter()
         v_rp, v_ri = self._all(x_rp), self._all(x_ri)
         s_rp = np.zeros((4, 3))
