@@ -89,8 +89,8 @@ def measure(n: int, comm, warm: int, steps: int, repeats: int, extra: list[str])
         for _ in range(steps):
             sim.step()
             ghosts.append(sim.ghosts.n)
-            remote.append(sim.ghosts.n_from_below + sim.ghosts.n_from_above
-                          if comm.size > 1 else 0)
+            # ghosts whose source came from another rank (on one rank all are own images)
+            remote.append(int(np.sum(sim.ghosts.src >= sim.n)) if comm.size > 1 else 0)
             owned.append(sim.n)
         comm.Barrier()
         wall = (time.perf_counter() - t0) / steps

@@ -1,0 +1,45 @@
+"""The benchmark scripts still run (tiny sizes, a few steps) and write their tables. They
+time nothing here: speed is never asserted in a test. This only keeps them from rotting when
+the engine changes underneath them."""
+from __future__ import annotations
+
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+ROOT = Path(__file__).resolve().parents[2]
+
+
+def run(script, *args, tmp_path):
+    env = dict(os.environ, OMP_NUM_THREADS="1", OPENBLAS_NUM_THREADS="1")
+    out = subprocess.run([sys.executable, str(ROOT / "scripts" / script), *args],
+                         cwd=tmp_path, env=env, capture_output=True, text=True, timeout=300)
+    assert out.returncode == 0, out.stderr[-2000:]
+    return out.stdout
+
+
+def test_bench_step_writes_its_table(tmp_path):
+    table = tmp_path / "step.txt"
+    run("bench_step.py", "--sizes", "60", "120", "--steps", "4", "--blocks", "2",
+        "--warm-strain", "1e-4", "--out", str(table), tmp_path=tmp_path)
+    rows = [r for r in table.read_text().splitlines() if not r.startswith("#")]
+    assert [r.split()[0] for r in rows[1:]] == ["60", "120"]
+    assert all(float(r.split()[1]) > 0 for r in rows[1:])
+
+
+@pytest.mark.parametrize("script,args", [
+    ("bench_scaling.py", ["--worker", "--sizes", "120", "--per-rank", "0", "--warm", "2",
+                          "--steps", "3", "--repeats", "1"]),
+    ("bench_solver.py", ["--sizes", "120", "--repeats", "1", "--warmup-steps", "2",
+                         "--only", "mumps-cholesky", "cholmod"]),
+    ("bench_rigidity.py", ["--sizes", "200", "--repeats", "1", "--seeds", "1"]),
+])
+def test_other_benchmarks_run(script, args, tmp_path):
+    extra = ["--json", str(tmp_path / "s.json")] if script == "bench_scaling.py" else \
+        ["--out", str(tmp_path / "t.txt")]
+    run(script, *args, *extra, tmp_path=tmp_path)
+    written = list(tmp_path.glob("*.json")) + list(tmp_path.glob("*.txt"))
+    assert written and all(p.stat().st_size > 0 for p in written)
