@@ -1,6 +1,7 @@
-"""Which PETSc solver for the resistance system? Times one factorisation (or preconditioner
-set-up) plus the two solves of a step on real matrices from a sheared run, for several PETSc
-option sets, and checks each answer against the default. Prints a table, saves it.
+"""Which PETSc solver for the resistance system? Times one solve of the engine (pair terms,
+matrix fill, factorisation or preconditioner set-up, the two right-hand sides) on real
+matrices from a sheared run, for several PETSc option sets, and checks each answer against the
+first. Prints a table, saves it.
 
     .venv/bin/python scripts/bench_solver.py [--sizes 500 2000 8000] [--repeats 5]
     mpirun -n 2 .venv/bin/python scripts/bench_solver.py --sizes 8000
@@ -15,6 +16,7 @@ import numpy as np
 from mpi4py import MPI
 
 CANDIDATES = {
+    "default": "",                # the engine's default: MUMPS Cholesky on an SBAIJ matrix
     "mumps-cholesky": "-ksp_type preonly -pc_type cholesky -pc_factor_mat_solver_type mumps",
     "mumps-cholesky-metis": "-ksp_type preonly -pc_type cholesky "
                             "-pc_factor_mat_solver_type mumps -mat_mumps_icntl_7 5",
@@ -50,7 +52,7 @@ def main() -> None:
     ap.add_argument("--only", nargs="+", help="candidate names to run (default: all)")
     a = ap.parse_args()
     comm = MPI.COMM_WORLD
-    lines = [f"# resistance solve: factorisation/set-up + 2 solves per step, median of "
+    lines = [f"# one engine solve (pair terms, fill, factorisation or set-up, 2 right-hand sides), median of "
              f"{a.repeats}; ranks={comm.size}",
              f"{'N':>6} {'solver':>22} {'ms/step':>9} {'iters':>6} {'rel.err':>9}"]
     for n in a.sizes:
