@@ -52,7 +52,8 @@ def main() -> None:
     ap.add_argument("--only", nargs="+", help="candidate names to run (default: all)")
     a = ap.parse_args()
     comm = MPI.COMM_WORLD
-    lines = [f"# one engine solve (pair terms, fill, factorisation or set-up, 2 right-hand sides), median of "
+    lines = [f"# one engine solve (pair terms, fill, factorisation or set-up, 2 right-hand "
+             f"sides), median of "
              f"{a.repeats}; ranks={comm.size}",
              f"{'N':>6} {'solver':>22} {'ms/step':>9} {'iters':>6} {'rel.err':>9}"]
     for n in a.sizes:
