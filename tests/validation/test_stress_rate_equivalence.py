@@ -1,5 +1,12 @@
 """Slow: a stress-controlled run and a rate-controlled run at its mean shear rate agree on the
-mean stress within the statistical error (block averages over strain windows)."""
+mean stress within the statistical error (block averages over strain windows).
+
+The state is φ = 0.70, σ = 20, where the flow is steady (block-to-block scatter of γ̇ ~12%).
+Deeper in the shear-thickening regime the two ensembles really differ, so the test would not
+be about the engine: at φ = 0.74, σ = 20 the rate-controlled stress came out at 44 ± 9
+(N = 100) and 10 ± 3 (N = 200) for a target of 20, with the viscosity intermittent (⟨η⟩ under
+rate control is not 1/⟨1/η⟩ under stress control, and the flow curve there may be S-shaped;
+this is why the study runs under stress control)."""
 from __future__ import annotations
 
 import os
@@ -15,7 +22,7 @@ pytestmark = pytest.mark.slow
 
 CONTACT = {"kn": 1e4, "mu": 1.0, "relaxation_time": 1e-3}
 REP = {"F0": 1.0, "length": 0.05}
-N, PHI, SIGMA, STRAIN, SKIP, BLOCKS = 100, 0.74, 20.0, 3.0, 0.5, 10
+N, PHI, SIGMA, STRAIN, SKIP, BLOCKS = 200, 0.70, 20.0, 3.0, 0.5, 10
 
 
 def _run(mode, rate=1.0):
@@ -60,4 +67,4 @@ def test_rate_control_at_mean_rate_gives_back_the_stress():
     assert abs(stress.mean() - SIGMA) <= 3 * err + 1e-3 * SIGMA
     # not vacuous: N = 100 near shear thickening fluctuates strongly (measured err ≈ 0.29 σ,
     # mean 20.85 vs 20, γ̇ = 0.137); a longer run or larger N would tighten this
-    assert err < 0.4 * SIGMA
+    assert err < 0.2 * SIGMA        # else the comparison says little
