@@ -60,8 +60,8 @@ class SlabDomain:
         imbalance = counts.max() / max(counts.mean(), 1e-300)
         if self.size == 1 or imbalance <= tolerance:
             return float(imbalance)
-        ys = np.sort(np.concatenate(self.comm.allgather(np.asarray(y_owned))))
-        q = ys[(np.arange(1, self.size) * len(ys)) // self.size]
+        q = self._quantiles(np.sort(y_owned), (np.arange(1, self.size) * counts.sum())
+                            // self.size)
         cuts = np.concatenate([[0.0], q, [self.ly]])
         for k in range(1, self.size + 1):          # enforce the minimum thickness upwards
             cuts[k] = max(cuts[k], cuts[k - 1] + self.reach)
@@ -70,6 +70,27 @@ class SlabDomain:
         cuts[-1] = self.ly
         self.cuts = cuts
         return float(imbalance)
+
+    def _quantiles(self, y_sorted: np.ndarray, targets: np.ndarray) -> np.ndarray:
+        """Cut values c_k with exactly targets[k] particles (over all ranks) below them, by
+        bisection on the value: each round is one Allreduce of P − 1 counts, so no rank ever
+        holds more than its own particles (an allgather of every y would be O(N) per rank).
+        About 30–50 rounds: until each interval falls between two neighbouring y values."""
+        lo = np.zeros(len(targets))
+        hi = np.full(len(targets), self.ly)
+        c = 0.5 * (lo + hi)
+        for _ in range(200):            # 2^-200 of Ly: below double resolution long before
+            c = 0.5 * (lo + hi)
+            below = np.searchsorted(y_sorted, c, side="left").astype(np.int64)
+            total = np.empty_like(below)
+            self.comm.Allreduce(below, total, op=MPI.SUM)
+            if np.all(total == targets):
+                break
+            lo = np.where(total < targets, c, lo)
+            hi = np.where(total > targets, c, hi)
+            lo = np.where(total == targets, c, lo)
+            hi = np.where(total == targets, c, hi)
+        return c
 
     def migrate(self, y: np.ndarray, arrays: dict[str, np.ndarray],
                 rows_of: dict[str, tuple[np.ndarray, dict[str, np.ndarray]]]):

@@ -105,3 +105,22 @@ def test_rebalancing_keeps_physics(story):
     for vr, vp, sr, sp in story["trace"]:
         assert rel2(vr, vp) <= TOL
         assert rel(sr, sp) <= TOL
+
+
+def test_distributed_quantiles_match_the_gathered_sort():
+    """SlabDomain._quantiles (bisection with Allreduce) gives cuts with exactly the target
+    counts below them, as a sort of all ranks' values would, also with very uneven ranks
+    (one holding nothing)."""
+    from hpc_lfdem.parallel.halo import SlabDomain
+    comm = MPI.COMM_WORLD
+    dom = SlabDomain(comm, 50.0, 100.0, 3.0)
+    rng = np.random.default_rng(7 + comm.rank)
+    n_local = 0 if comm.rank == comm.size - 1 else 50 + 900 * comm.rank
+    y = np.sort(rng.uniform(0.0, 100.0, n_local) ** 2 / 100.0)   # crowded near y = 0
+    total = comm.allreduce(n_local)
+    targets = (np.arange(1, 8) * total) // 8
+    cuts = dom._quantiles(y, targets)
+    every = np.sort(np.concatenate(comm.allgather(y)))
+    np.testing.assert_array_equal(np.searchsorted(every, cuts, side="left"), targets)
+    assert np.all((cuts > 0) & (cuts < 100.0))
+    assert all(np.array_equal(c, cuts) for c in comm.allgather(cuts))   # same on every rank
