@@ -14,6 +14,7 @@ from dataclasses import dataclass
 from typing import Any
 
 REQUIRED = object()
+REPULSION_RANGE = 10.0     # the repulsion is cut at this many decay lengths (exp(-10) ≈ 5e-5)
 
 
 class SceneError(ValueError):
@@ -64,7 +65,7 @@ SCHEMA: dict[str, dict[str, Key]] = {
         "snapshot_every": Key(float, 0.1, 0.0, None, lo_open=True, doc="strain between snapshots"),
         "timeseries_every": Key(int, 1, 1, None, doc="steps between time-series rows"),
         "max_steps": Key(int, 0, 0, None, doc="stop after this many steps (0: no limit)"),
-        "skin": Key(float, 0.3, 0.0, 2.0, lo_open=True, doc="neighbour-list skin, in a"),
+        "skin": Key(float, 0.15, 0.0, 2.0, lo_open=True, doc="neighbour-list skin, in a"),
         "progress_every": Key(float, 10.0, 0.0, None, doc="seconds between progress lines"),
     },
     "solver": {
@@ -263,7 +264,7 @@ def interaction_range(scene: Scene) -> float:
     if scene.lubrication is not None:
         gap = max(gap, scene.lubrication.cutoff * amax)   # ξ = 2h/(ai+aj) < cutoff
     if scene.repulsion is not None:
-        gap = max(gap, 10.0 * scene.repulsion.length)
+        gap = max(gap, REPULSION_RANGE * scene.repulsion.length)
     return 2.0 * amax + gap
 
 

@@ -19,6 +19,7 @@ from hpc_lfdem import assembly, box
 from hpc_lfdem.linalg import Pattern, ResistanceSolver
 from hpc_lfdem.neighbors import pair_list
 from hpc_lfdem.packing import random_packing
+from hpc_lfdem.pairs import repulsion
 from hpc_lfdem.parallel.halo import SlabDomain
 from hpc_lfdem.parallel.reduce import allmax, allsum
 from hpc_lfdem.params import pair_params
@@ -126,7 +127,7 @@ class Simulation:
         self.row_all = np.concatenate([self.row, self.domain.forward(g, self.row)])
         self.pos_all = self._positions_all(self.pos)
         lub_cut = self.params[3] if self.params[0] else 0.0
-        other = 10.0 * self.params[11] if self.params[9] else 0.0
+        other = repulsion.RANGE * self.params[11] if self.params[9] else 0.0
         self.pi, self.pj = pair_list(self.pos_all, self.radius_all, self.gid_all, self.n,
                                      lub_cut, other, self.scene.run.skin)
         self._match_histories(rows["hist"])

@@ -1,7 +1,7 @@
 #!/bin/bash
 # One multi-node hpc-lfdem run. Copy, edit the #SBATCH lines and the variables below, submit:
 #     sbatch jobs/run.sbatch scenes/my_scene.toml
-# Sizing (jobs/README.md): slabs along y, so ranks <= Ly / reach (reach ~ 3.8 a with the
+# Sizing (jobs/README.md): slabs along y, so ranks <= Ly / reach (reach ~ 3.65 a with the
 # default physics) and keep >= 2000 particles per rank; at N/P below ~1000 the per-step cost
 # is dominated by the solver's and the halo's fixed costs and more ranks stop helping.
 #SBATCH --job-name=lfdem

@@ -6,10 +6,19 @@ import math
 
 from numba import njit
 
+from hpc_lfdem.scene import REPULSION_RANGE
+
+
+# Truncated at RANGE decay lengths (exp(-10) ≈ 5e-5 of F0). The pair list reaches this far,
+# so the force depends on the configuration only, never on which pairs the list holds.
+RANGE = REPULSION_RANGE
+
 
 @njit(cache=True)
 def magnitude(h, f0, length):
     """Repulsive force magnitude at surface gap h."""
     if h <= 0.0:
         return f0
+    if h >= RANGE * length:
+        return 0.0
     return f0 * math.exp(-h / length)

@@ -8,13 +8,14 @@ import numpy as np
 
 from conftest import make_sim, scene_text
 from hpc_lfdem import box
+from hpc_lfdem.pairs import repulsion
 
 
 def brute_force_pairs(sim):
     """gid pairs (lower first) of owned particles within a_i + a_j + max(cutoff·(a_i+a_j)/2,
     other range) under the minimum image at the current shift."""
     lub_cut = sim.params[3] if sim.params[0] else 0.0
-    other = 10.0 * sim.params[11] if sim.params[9] else 0.0
+    other = repulsion.RANGE * sim.params[11] if sim.params[9] else 0.0
     n = sim.n
     i, j = np.triu_indices(n, 1)
     d = box.displacement(sim.pos[i], sim.pos[j], sim.lx, sim.ly, sim.shift)
@@ -44,3 +45,28 @@ def test_pair_list_covers_every_interacting_pair():
     assert not missing, f"pairs missing from the list: {missing[:3]}"
     assert shifts_wrapped >= 2, "the run should cross the shift wrap"
     assert sim.rebuilds > 3
+
+
+def test_forces_do_not_depend_on_the_pair_list():
+    """The same configuration with a small and a large skin (so the lists hold different
+    pairs beyond the interaction range) gives bit-identical pair forces and rate-independent
+    right-hand sides: every term is cut at a range the list covers (the repulsion at 10 λ)."""
+    text = scene_text(n=150, phi=0.74, mode="rate", rate=1.0,
+                      contact={"kn": 1e4, "mu": 1.0},
+                      repulsion={"F0": 1.0, "length": 0.05})
+    small = make_sim(text, overrides=["run.skin=0.05"])
+    for _ in range(5):
+        small.step()
+    pos = np.empty_like(small.pos)
+    pos[small.gid] = small.pos
+    rad = np.empty_like(small.radius)
+    rad[small.gid] = small.radius
+    out = []
+    for skin in (0.05, 1.5):
+        sim = make_sim(text, pos=pos, radii=rad, overrides=[f"run.skin={skin}"])
+        sol = sim.solve()
+        f = np.zeros((sim.n_total, 3))
+        np.add.at(f, sim.gid_all, sol.f_ri)
+        out.append((len(sim.pi), f, sol.fn))
+    assert out[1][0] > 1.5 * out[0][0]            # the big skin lists many more pairs
+    np.testing.assert_array_equal(out[0][1], out[1][1])

@@ -9,6 +9,7 @@ import pytest
 
 from conftest import make_sim, scene_text
 from hpc_lfdem import assembly
+from hpc_lfdem.scene import REPULSION_RANGE
 
 CONTACT = {"kn": 1e4, "mu": 1.0, "relaxation_time": 1e-3}
 REP = {"F0": 1.0, "length": 0.05}
@@ -27,7 +28,7 @@ def independent_sigma_xy(sim, sol):
       owned and ghost rows: each pair once, ghosts carrying their owners' velocities);
     - the bare strain part γ̇ (M:E + dashpot at the affine velocity), from the engine at V = 0;
     - spring and repulsion force dipoles −r (d ⊗ F_j)_sym,xy recomputed here from
-      sim.contacts() and F0 exp(−h/λ).
+      sim.contacts() and F0 exp(−h/λ) (cut at 10 λ).
     All times 6π/A (stress unit η0γ̇0 with 6πη0 = 1). For sim.solve() with the springs as
     they are (dt = 0); the implicit tangential spring's dipole uses the centre distance r
     as lever while its strain forcing uses the contact points, equal only to O(overlap)."""
@@ -53,6 +54,7 @@ def independent_sigma_xy(sim, sol):
     rep = sim.scene.repulsion
     if rep is not None:
         fr = np.where(h <= 0, rep.F0, rep.F0 * np.exp(-np.maximum(h, 0) / rep.length))
+        fr[h >= REPULSION_RANGE * rep.length] = 0.0     # cut at 10 λ (docs/physics.md)
         fj += fr[:, None] * n
     if sim.scene.contact is not None:
         c = h < 0
