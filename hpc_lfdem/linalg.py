@@ -140,7 +140,7 @@ class ResistanceSolver:
         pc = self.ksp.getPC()
         if not (self.multi_rhs and self.ksp.getType() == "preonly"
                 and pc.getType() in ("cholesky", "lu")):
-            return self.solve(b1), self.solve(b2)
+            return self._in_turn(b1, b2)
         self.ksp.setUp()
         pc.setUp()                   # refactors when the matrix changed since the last solve
         m, M = b1.getLocalSize(), b1.getSize()
@@ -159,13 +159,21 @@ class ResistanceSolver:
             self.multi_rhs = False
             B.destroy()
             X.destroy()
-            return self.solve(b1), self.solve(b2)
+            return self._in_turn(b1, b2)
         x = X.getDenseArray()
         out = x[:, 0].reshape(-1, 3).copy(), x[:, 1].reshape(-1, 3).copy()
         self.iterations, self.residual = 1, 0.0
         for obj in (B, X, b1, b2):
             obj.destroy()
         return out
+
+    def _in_turn(self, b1: PETSc.Vec, b2: PETSc.Vec) -> tuple[np.ndarray, np.ndarray]:
+        """Two solves; iterations and residual reported are the larger of the two."""
+        x1 = self.solve(b1)
+        its, res = self.iterations, self.residual
+        x2 = self.solve(b2)
+        self.iterations, self.residual = max(its, self.iterations), max(res, self.residual)
+        return x1, x2
 
     def mult(self, v_owned: np.ndarray) -> np.ndarray:
         """A·v for owned velocities (for force-balance checks)."""

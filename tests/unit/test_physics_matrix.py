@@ -146,3 +146,16 @@ def test_solver_choices_agree():
                    overrides=[f"particles.seed={seed}"])
     assert sim.solver.describe() == "seqsbaij:preonly+cholesky(mumps)"
     assert not any(k.startswith(PREFIX) and "cg" in v for k, v in PETSc.Options().getAll().items())
+
+
+def test_iterative_solver_reports_iterations_and_residual():
+    """An iterative solver's iterations and residual reach the run's time series (the larger
+    over the two right-hand sides); a direct solve reports 1 and 0."""
+    n, phi, seed = CASES[1]
+    text = scene_text(n=n, phi=phi, ratio=1.4, mode="stress", stress=10.0, **DENSE)
+    for opts, check in (("-ksp_type cg -pc_type icc -ksp_rtol 1e-10",
+                         lambda s: s.iterations > 3 and 0 < s.residual),
+                        ("", lambda s: s.iterations == 1 and s.residual == 0.0)):
+        sim = make_sim(text, overrides=[f"particles.seed={seed}", f'solver.options="{opts}"'])
+        sim.step()
+        assert check(sim.solver), (opts, sim.solver.iterations, sim.solver.residual)
