@@ -10,12 +10,13 @@ can never leave ranks waiting for each other.
 
 Tolerances (1e-9): the 1- and P-rank runs differ only in the order MUMPS sums (different
 factorisations), amplified by the resistance matrix's conditioning (gaps down to δ = 1e-3) and
-then by the dynamics. Measured worst over 220 steps on 2 ranks: positions 1.2e-11 (in units of
-a), stress 1.2e-11 (relative to the largest component), velocities 1.1e-10 norm-wise. The
-velocity check is norm-wise (||Δv|| / ||v|| per step) because the largest single component
-difference reaches ~9e-10 during a few steps (around step 30) where one particle's Ω_z flips
-sign and grows step after step, which amplifies round-off locally. Integers (pairs, contacts,
-sliding contacts, rebuilds) must agree exactly.
+then by the dynamics. Measured worst over 220 steps on 2 ranks: positions 3.4e-11 (in units of
+a), stress 4.4e-12 (relative to the largest component), velocities 1.3e-11 norm-wise. The
+velocity check is norm-wise (||Δv|| / ||v|| per step) because single components can be
+amplified locally: an earlier version reached ~9e-10 in one component during a few steps where
+one particle's Ω_z flipped sign and grew step after step (not seen since the repulsion was cut
+at 10 λ; which change removed it is not established). Integers (pairs, contacts, sliding
+contacts, rebuilds) must agree exactly.
 """
 from __future__ import annotations
 
