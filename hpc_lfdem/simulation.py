@@ -120,11 +120,10 @@ class Simulation:
         self.imbalance = max(counts) / (sum(counts) / len(counts))
         offset = self.comm.exscan(self.n) or 0
         self.row = offset + np.arange(self.n, dtype=np.int64)
-        g = self.domain.build_ghosts(self.pos, self.shift)
-        self.ghosts = g
-        self.gid_all = np.concatenate([self.gid, self.domain.forward(g, self.gid)])
-        self.radius_all = np.concatenate([self.radius, self.domain.forward(g, self.radius)])
-        self.row_all = np.concatenate([self.row, self.domain.forward(g, self.row)])
+        self.ghosts = self.domain.build_ghosts(self.pos, self.shift)
+        self.gid_all = self._all(self.gid)
+        self.radius_all = self._all(self.radius)
+        self.row_all = self._all(self.row)
         self.pos_all = self._positions_all(self.pos)
         lub_cut = self.params[3] if self.params[0] else 0.0
         other = repulsion.RANGE * self.params[11] if self.params[9] else 0.0
@@ -140,7 +139,7 @@ class Simulation:
         self.diag_slots = pattern.slots[4 * m:].copy()
         self.solver.set_pattern(self.n, pattern)
         self.disp_na = np.zeros((self.n, 2))
-        self.build_shift, self.build_strain = self.shift, self.strain
+        self.build_strain = self.strain
         self.rebuilds += 1
         self.timers["neighbours"] += time.perf_counter() - t0
 

@@ -13,7 +13,7 @@ import numpy as np
 from mpi4py import MPI
 
 import hpc_lfdem
-from hpc_lfdem.parallel.reduce import allsum, gather_sorted
+from hpc_lfdem.parallel.reduce import allmax, allsum, gather_sorted
 
 TIMESERIES = ("strain", "time", "dt", "shear_rate", "viscosity", "stress_total",
               "stress_contact", "stress_repulsive", "stress_hydro", "N1", "N2", "pressure",
@@ -102,10 +102,8 @@ class RunWriter:
         """One time-series row for the solution recorded at the start of the last step."""
         sim = self.sim
         keys, state, fn, _ = sim.contacts()
-        n_c = allsum(self.comm, len(keys))
-        n_s = allsum(self.comm, int(np.sum(state == 3)))
-        ov = self.comm.allreduce(float(np.max(fn, initial=0.0)) / max(sim.params[5], 1e-300),
-                                 op=MPI.MAX)
+        n_c, n_s = allsum(self.comm, [len(keys), int(np.sum(state == 3))])
+        ov = allmax(self.comm, float(np.max(fn, initial=0.0)) / max(sim.params[5], 1e-300))
         if self.comm.rank != 0:
             return
         st = sol.stress_total

@@ -86,10 +86,8 @@ class SlabDomain:
             self.comm.Allreduce(below, total, op=MPI.SUM)
             if np.all(total == targets):
                 break
-            lo = np.where(total < targets, c, lo)
-            hi = np.where(total > targets, c, hi)
-            lo = np.where(total == targets, c, lo)
-            hi = np.where(total == targets, c, hi)
+            lo = np.where(total <= targets, c, lo)     # a cut already exact stays put
+            hi = np.where(total >= targets, c, hi)
         return c
 
     def migrate(self, y: np.ndarray, arrays: dict[str, np.ndarray],

@@ -67,6 +67,6 @@ def test_forces_do_not_depend_on_the_pair_list():
         sol = sim.solve()
         f = np.zeros((sim.n_total, 3))
         np.add.at(f, sim.gid_all, sol.f_ri)
-        out.append((len(sim.pi), f, sol.fn))
+        out.append((len(sim.pi), f))
     assert out[1][0] > 1.5 * out[0][0]            # the big skin lists many more pairs
     np.testing.assert_array_equal(out[0][1], out[1][1])
