@@ -1,9 +1,9 @@
 """Benchmark the rigid-cluster analysis: milliseconds per snapshot against N.
 
-Without --run, contact networks are generated (docs/rigidity.md, "Benchmark"): a bidisperse
-disk packing (radii 1 and 1.4, equal numbers) at area fraction --phi in a periodic square box,
-relaxed by repeated pairwise overlap removal; the --z * N / 2 pairs with the smallest gaps are
-the contacts, each one sliding with probability --sliding. With --run RUN.h5, the contact
+Without --run, contact networks are generated (docs/rigidity.md, "Benchmark"): the engine's
+random bidisperse packing (radii 1 and 1.4, equal area fractions, overlaps relaxed) at area
+fraction --phi in a periodic square box; the --z * N / 2 pairs with the smallest gaps are the
+contacts, each one sliding with probability --sliding. With --run RUN.h5, the contact
 networks of that run file's snapshots are used instead.
 
     python scripts/bench_rigidity.py [--sizes 750 1000 ...] [--repeats 5] [--run RUN.h5 ...]

@@ -2,7 +2,6 @@
 from __future__ import annotations
 
 import numpy as np
-from numba import njit
 
 
 def triangular_lattice(nx: int, ny: int) -> tuple[np.ndarray, np.ndarray, np.ndarray, float, float]:
@@ -46,88 +45,33 @@ def write_run_file(path: str, snapshots: list[dict], Lx: float, Ly: float) -> No
             g.attrs["shear_shift"] = s.get("shear_shift", 0.0)
 
 
-@njit(cache=True)
-def _cells(pos, L, nc):
-    n = pos.shape[0]
-    cell = np.empty(n, np.int64)
-    for p in range(n):
-        cx = int(pos[p, 0] / L * nc) % nc
-        cy = int(pos[p, 1] / L * nc) % nc
-        cell[p] = cx * nc + cy
-    order = np.argsort(cell)
-    start = np.zeros(nc * nc + 1, np.int64)
-    for p in range(n):
-        start[cell[p] + 1] += 1
-    for c in range(nc * nc):
-        start[c + 1] += start[c]
-    return order, start
-
-
-@njit(cache=True)
-def _pairs(pos, rad, L, nc, cutoff):
-    """All pairs with gap < cutoff (minimum image): (i, j, gap)."""
-    order, start = _cells(pos, L, nc)
-    out_i = []
-    out_j = []
-    out_h = []
-    for cx in range(nc):
-        for cy in range(nc):
-            c = cx * nc + cy
-            for ox in range(-1, 2):
-                for oy in range(-1, 2):
-                    d = ((cx + ox) % nc) * nc + (cy + oy) % nc
-                    for a in range(start[c], start[c + 1]):
-                        p = order[a]
-                        for b in range(start[d], start[d + 1]):
-                            q = order[b]
-                            if q <= p:
-                                continue
-                            dx = pos[q, 0] - pos[p, 0]
-                            dy = pos[q, 1] - pos[p, 1]
-                            dx -= L * np.floor(dx / L + 0.5)
-                            dy -= L * np.floor(dy / L + 0.5)
-                            h = np.sqrt(dx * dx + dy * dy) - rad[p] - rad[q]
-                            if h < cutoff:
-                                out_i.append(p)
-                                out_j.append(q)
-                                out_h.append(h)
-    return np.array(out_i), np.array(out_j), np.array(out_h)
-
-
-@njit(cache=True)
-def _relax(pos, rad, L, nc, sweeps):
-    for _ in range(sweeps):
-        i, j, h = _pairs(pos, rad, L, nc, 0.0)
-        for k in range(i.shape[0]):
-            p, q = i[k], j[k]
-            dx = pos[q, 0] - pos[p, 0]
-            dy = pos[q, 1] - pos[p, 1]
-            dx -= L * np.floor(dx / L + 0.5)
-            dy -= L * np.floor(dy / L + 0.5)
-            r = np.sqrt(dx * dx + dy * dy) + 1e-12
-            s = -0.5 * h[k] / r
-            pos[p, 0] -= s * dx
-            pos[p, 1] -= s * dy
-            pos[q, 0] += s * dx
-            pos[q, 1] += s * dy
-        pos %= L
-
-
 def packing_network(n: int, phi: float = 0.79, z: float = 4.0, sliding: float = 0.3,
                     seed: int = 0) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Contacts (i, j, sliding) (M,), M = z n / 2, of a dense bidisperse packing of n disks.
 
-    Radii 1 and 1.4 (equal numbers) at area fraction phi in a periodic square box, relaxed by
-    60 sweeps of pairwise overlap removal; the M pairs with the smallest gaps are the contacts,
-    each sliding with probability `sliding`; particle ids are randomly permuted.
+    The engine's own random packing (radius ratio 1.4, equal area fractions, overlaps relaxed)
+    at area fraction phi in a periodic square box, its pairs found with the engine's ghosts
+    and pair list; the M pairs with the smallest gaps are the contacts, each sliding with
+    probability `sliding`; particle ids are randomly permuted.
     """
+    from mpi4py import MPI
+
+    from hpc_lfdem.neighbors import pair_list
+    from hpc_lfdem.packing import random_packing
+    from hpc_lfdem.parallel.halo import SlabDomain
+    from hpc_lfdem.scene import particle_area
+
+    L = float(np.sqrt(particle_area(n, 1.4, 0.5) / phi))
+    pos, rad = random_packing(n, 1.4, 0.5, L, L, seed, iters=2000)
+    gap = 0.5
+    dom = SlabDomain(MPI.COMM_SELF, L, L, 2 * 1.4 + gap)
+    g = dom.build_ghosts(pos, 0.0)
+    pos_all = np.concatenate([pos, dom.ghost_positions(g, pos, 0.0)])
+    rad_all = np.concatenate([rad, dom.forward(g, rad)])
+    gid_all = np.concatenate([np.arange(n), dom.forward(g, np.arange(n))])
+    i, j = pair_list(pos_all, rad_all, gid_all, n, 0.0, gap, 0.0)
+    h = np.hypot(*(pos_all[j] - pos_all[i]).T) - rad_all[i] - rad_all[j]
+    take = np.argsort(h, kind="stable")[: int(z * n / 2)]
     rng = np.random.default_rng(seed)
-    rad = np.where(np.arange(n) % 2 == 0, 1.0, 1.4)
-    L = np.sqrt(np.pi * (rad**2).sum() / phi)
-    nc = max(3, int(L / 3.0))
-    pos = rng.uniform(0, L, (n, 2))
-    _relax(pos, rad, L, nc, 60)
-    i, j, h = _pairs(pos, rad, L, nc, 0.5)
-    take = np.argsort(h)[: int(z * n / 2)]
     perm = rng.permutation(n)  # ids carry no spatial order, as in a sheared run
-    return perm[i[take]], perm[j[take]], rng.random(take.size) < sliding
+    return perm[gid_all[i[take]]], perm[gid_all[j[take]]], rng.random(take.size) < sliding
