@@ -58,11 +58,12 @@ def pair_list(pos: np.ndarray, radius: np.ndarray, gid: np.ndarray, n_owned: int
               lub_cutoff: float, other_gap: float, skin: float) -> tuple[np.ndarray, np.ndarray]:
     """Pairs (i, j), i < n_owned, gid[i] < gid[j], whose centres are closer than
     a_i + a_j + max(lub_cutoff (a_i+a_j)/2, other_gap) + skin.
-    pos (n, 2), radius (n,), gid (n,) for owned then ghost particles. Sorted by (gid_i, gid_j)
-    so the order does not depend on how particles are laid out in memory."""
+    pos (n, 2), radius (n,), gid (n,) for owned then ghost particles. Sorted by (i, j): the
+    loops over pairs then walk memory in the order the particles are laid out (spatially, see
+    `simulation._spatial_order`), and the order does not depend on the cell search."""
     amax = float(radius.max()) if len(radius) else 1.0
     cell = 2 * amax + max(lub_cutoff * amax, other_gap) + skin
     pi, pj = _build(np.ascontiguousarray(pos), radius, gid, n_owned,
                     np.array([lub_cutoff, other_gap]), skin, cell)
-    order = np.lexsort((gid[pj], gid[pi]))
+    order = np.lexsort((pj, pi))
     return pi[order], pj[order]

@@ -88,7 +88,8 @@ def test_engine_ghost_image_offset(shift_frac):
     s = sim.shift                       # the engine keeps S modulo Lx (same images)
     assert 0.0 <= s < lx and math.isclose(math.remainder(s - shift, lx), 0.0, abs_tol=1e-9)
     gpos = sim.pos_all[n:]
-    src = sim.pos[sim.gid_all[n:]]
+    owner = np.argsort(sim.gid)         # memory index of each global id (owned, one rank)
+    src = sim.pos[owner[sim.gid_all[n:]]]
     off = gpos - src
     ny = off[:, 1] / ly
     assert np.allclose(ny, np.rint(ny), atol=1e-12)
@@ -100,13 +101,14 @@ def test_engine_ghost_image_offset(shift_frac):
     assert len(sim.pi) == 1
     d = sim.pos_all[sim.pj[0]] - sim.pos_all[sim.pi[0]]
     assert np.allclose(d, [0.3, 2.05], atol=1e-9)
-    assert np.allclose(box.displacement(sim.pos[:1], sim.pos[1:], lx, ly, s), [[0.3, 2.05]],
+    p0, p1 = sim.pos[owner[0]], sim.pos[owner[1]]
+    assert np.allclose(box.displacement(p0[None], p1[None], lx, ly, s), [[0.3, 2.05]],
                        atol=1e-9)
     # the ghost carries its owner's non-affine velocity; its total velocity is that of its
     # place, so the affine relative velocity of the pair is γ̇ Δy (= γ̇ (2.05 from the image)),
     # which is what drives the lubrication squeeze: X^G forcing along d·E·d ≠ 0 here
     sol = sim.solve()
-    assert np.array_equal(sol.v[n:], sol.v[sim.gid_all[n:]])
+    assert np.array_equal(sol.v[n:], sol.v[owner[sim.gid_all[n:]]])
 
 
 def test_pair_response_independent_of_boundary_and_shift():
@@ -117,12 +119,12 @@ def test_pair_response_independent_of_boundary_and_shift():
         probe = _le_pair_sim(0.0)
         sim = _le_pair_sim(shift_frac * probe.lx, dx_top=0.7)
         sol = sim.solve()
-        got = np.concatenate([sol.v[:2].ravel(), sol.stress_total])
+        got = np.concatenate([sol.v[np.argsort(sim.gid)].ravel(), sol.stress_total])
         if ref is None:
             # same pair in the middle of the box, no boundary
             inner = make_sim(sim.scene.text, [[5.0, 5.0], [5.7, 7.05]], [1.0, 1.0])
             s2 = inner.solve()
-            ref = np.concatenate([s2.v[:2].ravel(), s2.stress_total])
+            ref = np.concatenate([s2.v[np.argsort(inner.gid)].ravel(), s2.stress_total])
             assert np.abs(ref[:6]).max() > 1e-3     # the pair does move under shear
         assert np.allclose(got, ref, rtol=1e-9, atol=1e-12)
 

@@ -93,10 +93,11 @@ def test_rate_control_at_the_stress_controlled_rate_gives_the_stress_back():
     sim_s.rebuild()            # pair list of the current positions (histories are kept)
     sol = sim_s.solve()
     text = dense_text(mode="rate", rate=sol.shear_rate)
-    sim_r = make_sim(text, sim_s.pos, sim_s.radius)
+    by_gid = np.argsort(sim_s.gid)      # the new run numbers particles as given
+    sim_r = make_sim(text, sim_s.pos[by_gid], sim_s.radius[by_gid])
     sim_r.shift = sim_s.shift
     sim_r.rebuild()
-    # same pairs (sorted by global ids), then the same contact histories
+    # same pairs in the same order, then the same contact histories
     assert np.array_equal(sim_r.gid_all[sim_r.pi], sim_s.gid_all[sim_s.pi])
     assert np.array_equal(sim_r.gid_all[sim_r.pj], sim_s.gid_all[sim_s.pj])
     sim_r.xi[:], sim_r.state[:] = sim_s.xi, sim_s.state
