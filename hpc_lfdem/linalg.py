@@ -18,6 +18,8 @@ from petsc4py import PETSc
 # Measured default (scripts/bench_solver.py): MUMPS Cholesky on any number of ranks.
 DEFAULT_OPTIONS = "-ksp_type preonly -pc_type cholesky -pc_factor_mat_solver_type mumps"
 PREFIX = "lfdem_"
+# MUMPS INFOG(7), the ordering effectively used
+MUMPS_ORDERINGS = {0: "AMD", 1: "user", 2: "AMF", 3: "SCOTCH", 4: "PORD", 5: "METIS", 6: "QAMD"}
 
 
 class Pattern:
@@ -187,11 +189,23 @@ class ResistanceSolver:
         return out
 
     def describe(self) -> str:
+        """'matrix type:KSP+PC(factor package)'."""
         pc = self.ksp.getPC()
         s = f"{self.A.getType()}:{self.ksp.getType()}+{pc.getType()}"
         if pc.getType() in ("cholesky", "lu"):
             s += f"({pc.getFactorSolverType()})"
         return s
+
+    def factor_stats(self) -> dict[str, float | str]:
+        """What MUMPS did at the last factorisation: the ordering it actually used (a build
+        without METIS or SCOTCH falls back to PORD when they are asked for, silently), the
+        flops of the elimination and the entries of the factor. Empty for other solvers."""
+        pc = self.ksp.getPC()
+        if pc.getType() not in ("cholesky", "lu") or pc.getFactorSolverType() != "mumps":
+            return {}
+        F = pc.getFactorMatrix()
+        return {"ordering": MUMPS_ORDERINGS.get(F.getMumpsInfog(7), str(F.getMumpsInfog(7))),
+                "flops": F.getMumpsRinfog(3), "factor_entries": float(F.getMumpsInfog(29))}
 
     def destroy(self) -> None:
         self.ksp.destroy()

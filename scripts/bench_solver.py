@@ -1,7 +1,9 @@
 """Which PETSc solver for the resistance system? Times one solve of the engine (pair terms,
 matrix fill, factorisation or preconditioner set-up, the two right-hand sides) on real
-matrices from a sheared run, for several PETSc option sets, and checks each answer against the
-first. Prints a table, saves it.
+matrices from a sheared run, for several PETSc option sets taken in turn, and checks each
+answer against the first. For MUMPS it also prints the ordering MUMPS actually used (a build
+without METIS or SCOTCH silently uses PORD when they are asked for) and the elimination's
+flops. Prints a table, saves it.
 
     .venv/bin/python scripts/bench_solver.py [--sizes 500 2000 8000] [--repeats 5]
     mpirun -n 2 .venv/bin/python scripts/bench_solver.py --sizes 8000
@@ -43,6 +45,7 @@ SERIAL_ONLY = {"cholmod", "petsc-cholesky-nd", "cg-icc"}
 
 def main() -> None:
     from hpc_lfdem import scene
+    from hpc_lfdem.linalg import ResistanceSolver
     from hpc_lfdem.simulation import Simulation
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--sizes", type=int, nargs="+", default=[500, 2000, 8000])
@@ -61,34 +64,47 @@ def main() -> None:
         sim = Simulation(sc, comm)
         for _ in range(a.warmup_steps):
             sim.step()
-        ref = None
+        engine = sim.solver
+        # every candidate on the same matrix: set up (options are read here, one solver at a
+        # time), one solve for the analysis, then the timed solves taken in turn over the
+        # candidates, so that the machine's slow spells fall on all of them alike
+        ready, times, rows = {}, {}, {}
         for name, opts in CANDIDATES.items():
             if (comm.size > 1 and name in SERIAL_ONLY) or (a.only and name not in a.only):
                 continue
-            s2 = scene.load(sc.text, [f'solver.options="{opts}"'])
-            sim.scene = s2
-            from hpc_lfdem.linalg import ResistanceSolver
-            sim.solver.destroy()
-            sim.solver = ResistanceSolver(comm, opts)
+            s = ResistanceSolver(comm, opts)
             try:
-                sim.rebuild()
-                times = []
-                for _ in range(a.repeats):
-                    t = time.perf_counter()
-                    sol = sim.solve()
-                    comm.Barrier()
-                    times.append(time.perf_counter() - t)
-                v = sol.v[:sim.n]
-                if ref is None:
-                    ref = v
-                err = np.abs(v - ref).max() / max(np.abs(ref).max(), 1e-300)
-                err = comm.allreduce(err, op=MPI.MAX)
-                lines.append(f"{n:6d} {name:>22} {1e3 * np.median(times):9.2f} "
-                             f"{sim.solver.iterations:6d} {err:9.1e}  {sim.solver.describe()}")
+                s.set_pattern(sim.n, engine.pattern)
+                sim.solver = s
+                sim.solve()
+                ready[name], times[name] = s, []
             except Exception as exc:  # a solver missing from this PETSc build
-                lines.append(f"{n:6d} {name:>22} {'failed':>9} ({str(exc).splitlines()[0][:60]})")
-            if comm.rank == 0:
-                print(lines[-1], flush=True)
+                rows[name] = f"{n:6d} {name:>22} {'failed':>9} ({str(exc).splitlines()[0][:60]})"
+        ref = None
+        for _ in range(a.repeats):
+            for name, s in ready.items():
+                sim.solver = s
+                comm.Barrier()
+                t = time.perf_counter()
+                sol = sim.solve()
+                comm.Barrier()
+                times[name].append(time.perf_counter() - t)
+                if ref is None:
+                    ref = sol.v[:sim.n]
+                err = np.abs(sol.v[:sim.n] - ref).max() / max(np.abs(ref).max(), 1e-300)
+                err = comm.allreduce(err, op=MPI.MAX)
+                st = s.factor_stats()
+                extra = (f"  {st['ordering']}, {st['flops']:.2e} flop" if st else "")
+                rows[name] = (f"{n:6d} {name:>22} {1e3 * np.median(times[name]):9.2f} "
+                              f"{s.iterations:6d} {err:9.1e}  {s.describe()}{extra}")
+        for name in CANDIDATES:
+            if name in rows:
+                lines.append(rows[name])
+                if comm.rank == 0:
+                    print(lines[-1], flush=True)
+        sim.solver = engine
+        for s in ready.values():
+            s.destroy()
     if comm.rank == 0:
         os.makedirs(os.path.dirname(a.out), exist_ok=True)
         with open(a.out, "w") as fh:

@@ -159,3 +159,25 @@ def test_iterative_solver_reports_iterations_and_residual():
         sim = make_sim(text, overrides=[f"particles.seed={seed}", f'solver.options="{opts}"'])
         sim.step()
         assert check(sim.solver), (opts, sim.solver.iterations, sim.solver.residual)
+
+
+def test_factor_stats_name_the_ordering_mumps_used():
+    """factor_stats reports the ordering MUMPS effectively used (INFOG(7)): the ones built into
+    every MUMPS (AMD, AMF, QAMD, PORD) come back as asked; the factor holds at least the
+    lower triangle of the matrix; a solver other than MUMPS reports nothing."""
+    n, phi, seed = CASES[1]
+    text = scene_text(n=n, phi=phi, ratio=1.4, mode="stress", stress=10.0, **DENSE)
+    for icntl, name in ((0, "AMD"), (2, "AMF"), (4, "PORD"), (6, "QAMD")):
+        sim = make_sim(text, overrides=[f"particles.seed={seed}",
+                                        f'solver.options="-mat_mumps_icntl_7 {icntl}"'])
+        sim.step()
+        stats = sim.solver.factor_stats()
+        assert stats["ordering"] == name, (icntl, stats)
+        # SBAIJ stores the upper blocks, the 3×3 diagonal blocks whole: the triangle with the
+        # diagonal has 3 entries fewer per particle
+        lower = sim.solver.A.getInfo()["nz_used"] - 3 * sim.n
+        assert stats["factor_entries"] >= lower and stats["flops"] > 0, stats
+    sim = make_sim(text, overrides=[f"particles.seed={seed}",
+                                    'solver.options="-ksp_type cg -pc_type jacobi"'])
+    sim.step()
+    assert sim.solver.factor_stats() == {}
