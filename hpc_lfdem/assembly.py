@@ -27,14 +27,16 @@ def _geometry(pos, radius, i, j):
 
 
 @njit(cache=True)
-def pair_terms(pos, radius, pi, pj, slots, params, xi, state, ct, blocks, f_rp, f_ri, coef, fn,
-               active):
+def pair_terms(pos, radius, pi, pj, slots, params, xi, state, ct, cn, blocks, f_rp, f_ri, coef,
+               fn, active):
     """Fill, for every pair: its resistance into `blocks` (unique 3×3 blocks, via slots (m, 4):
     ii, ij, ji, jj), the strain forcing at γ̇ = 1 plus the dashpot's affine term into f_rp
     (n, 3), springs and repulsion into f_ri (n, 3), lubrication coefficients into coef (m, 18),
     the normal spring + repulsion magnitude into fn (m,), and active (m,): 1 for contacts, 2
     for contacts whose tangential spring is implicit (coefficient ct = kt dt; non-sliding
-    frictional contacts when ct > 0). params: see `hpc_lfdem.params.pair_params`."""
+    frictional contacts when ct > 0). cn = kn dt: the normal spring's backward-Euler part,
+    which acts like a dashpot of that coefficient on every contact (0 when dt = 0).
+    params: see `hpc_lfdem.params.pair_params`."""
     lub_on, tangential, delta, cutoff = params[0], params[1] > 0, params[2], params[3]
     con_on, kn, kt, mu, dash = params[4], params[5], params[6], params[7], params[8]
     rep_on, f0, lam = params[9], params[10], params[11]
@@ -60,7 +62,7 @@ def pair_terms(pos, radius, pi, pj, slots, params, xi, state, ct, blocks, f_rp, 
         active[p] = 1 if touching else 0
         fn[p] = 0.0
         if touching:
-            cd = dash
+            cd = dash + cn
             contact.dashpot_resistance(dx, dy, cd, R)
             # affine relative velocity γ̇ (y_j − y_i) e_x at γ̇ = 1, through the dashpot
             fa = cd * dx * (pos[j, 1] - pos[i, 1])
@@ -106,12 +108,12 @@ def drag_blocks(radius, n_owned, diag_slots, blocks):
 
 
 @njit(cache=True)
-def pair_stress(pos, radius, pi, pj, params, xi, coef, active, ct, v, shear_rate, with_strain,
-                with_springs, out):
+def pair_stress(pos, radius, pi, pj, params, xi, coef, active, ct, cn, v, shear_rate,
+                with_strain, with_springs, out):
     """Stress sums of the pairs for non-affine velocities v (n, 3) at `shear_rate`:
     out[0] lubrication stresslets (with the M:E term if with_strain), out[1] dashpots and the
-    implicit part ct·u_t of tangential springs (with the affine relative velocity at
-    shear_rate), out[2] contact springs at the current ξ, out[3] repulsion;
+    implicit parts of the springs, cn·u_n normal and ct·u_t tangential (with the affine
+    relative velocity at shear_rate), out[2] contact springs at the current ξ, out[3] repulsion;
     each (xx, xy, yy). Springs and repulsion only if with_springs."""
     kn, kt, dash = params[5], params[6], params[8]
     rep_on, f0, lam = params[9], params[10], params[11]
@@ -131,10 +133,10 @@ def pair_stress(pos, radius, pi, pj, params, xi, coef, active, ct, v, shear_rate
             for k in range(3):
                 out[0, k] += s[k]
         if active[p] >= 1:
-            # dashpot force on j: −c ((v_j − v_i + γ̇ Δy e_x)·d) d
+            # dashpot and implicit normal spring, force on j: −(c + cn) ((v_j − v_i + γ̇ Δy e_x)·d) d
             dyij = pos[j, 1] - pos[i, 1]
             rel = (vp[3] - vp[0] + shear_rate * dyij) * dx + (vp[4] - vp[1]) * dy
-            fj = -dash * rel
+            fj = -(dash + cn) * rel
             _dipole(r, dx, dy, fj * dx, fj * dy, out, 1)
             if active[p] == 2:
                 # implicit tangential spring part on j: −ct u_t t, u_t with the affine motion

@@ -185,9 +185,12 @@ class Simulation:
     def solve(self, external: np.ndarray | None = None, dt: float = 0.0) -> Solution:
         """Velocities and stresses at the current positions (pos_all). `external` (n, 3):
         optional force and torque on the owned particles (rate-independent), for checks.
-        dt > 0: the tangential springs of non-sliding contacts are taken at the end of a step
-        of that length (backward Euler, stable for any dt); dt = 0: springs as they are."""
+        dt > 0: the contact springs (normal, and tangential of non-sliding contacts) are taken
+        at the end of a step of that length (backward Euler, stable for any dt: explicit
+        springs let a jammed packing rattle at the disp_max limit, see docs/physics.md);
+        dt = 0: springs as they are."""
         ct = self.params[6] * dt if self.params[4] > 0 else 0.0
+        cn = self.params[5] * dt if self.params[4] > 0 else 0.0
         t0 = time.perf_counter()
         nb = self.solver.pattern.n_blocks
         m, n_all = len(self.pi), len(self.pos_all)
@@ -198,8 +201,8 @@ class Simulation:
         fn = np.zeros(m)
         active = np.zeros(m, dtype=np.int8)
         assembly.pair_terms(self.pos_all, self.radius_all, self.pi, self.pj, self.slots,
-                            self.params, self.xi, self.state, ct, blocks, f_rp, f_ri, coef,
-                            fn, active)
+                            self.params, self.xi, self.state, ct, cn, blocks, f_rp, f_ri,
+                            coef, fn, active)
         assembly.drag_blocks(self.radius, self.n, self.diag_slots, blocks)
         if external is not None:
             f_ri[:self.n] += external
@@ -215,7 +218,7 @@ class Simulation:
         s_rp = np.zeros((4, 3))
         s_ri = np.zeros((4, 3))
         args = (self.pos_all, self.radius_all, self.pi, self.pj, self.params, self.xi, coef,
-                active, ct)
+                active, ct, cn)
         assembly.pair_stress(*args, v_rp, 1.0, True, False, s_rp)
         assembly.pair_stress(*args, v_ri, 0.0, False, True, s_ri)
         both = allsum(self.comm, np.stack([s_rp, s_ri])) * (SIX_PI / self.area)

@@ -1,11 +1,17 @@
-"""Stability of the tangential contact spring at the adaptive time step.
+"""Stability of the contact springs at the adaptive time step.
 
 A stuck contact relaxes its tangential spring through the rotation of the two spheres, an
 overdamped mode with time τ = ζ/k (rotational resistance over spring stiffness, here a few
 1e-4). The adaptive step (disp_max over the largest velocity) can be several τ: explicit Euler
 then multiplies ξ by (1 − dt/τ) < −1 each step (sign flips, growth until the Coulomb limit, a
 spurious sliding contact). The engine takes the spring at the end of the step (backward
-Euler): ξ → ξ / (1 + dt/τ), monotonic for any dt."""
+Euler): ξ → ξ / (1 + dt/τ), monotonic for any dt.
+
+The normal spring likewise: in a jammed packing the velocities fall, the adaptive step grows
+past the normal mode's relaxation time, and an explicit spring then makes the packing rattle
+at the disp_max limit forever (γ̇ ~ 1e-3 flipping sign each step) instead of coming to rest.
+The engine adds the spring's end-of-step part, kn dt (relative normal velocity), to the
+resistance, like a dashpot of coefficient kn dt."""
 import numpy as np
 
 from conftest import make_sim, scene_text
@@ -51,3 +57,41 @@ def test_explicit_spring_at_the_same_step_would_flip():
     v = sol.v
     u_t = t @ (v[1, :2] - v[0, :2]) - v[0, 2] - v[1, 2]     # radii 1, no flow (γ̇ = 1e-9)
     assert 1e-2 + u_t * dt < -1e-2
+
+
+def test_normal_spring_is_backward_euler():
+    """Two equal spheres overlapping by h0 along x, no flow: the solve at step length D gives
+    the relative normal velocity of backward Euler, ḣ = 2 kn (−h0) / (a + 2 (X^A + c + kn D))
+    (drag a = 1, squeeze X^A at the regularised gap δ, dashpot c = kn τ), so h0 + ḣ D =
+    h0 / (1 + λ D) with λ = 2 kn / (a + 2 (X^A + c)), to 1e-10. At D = 0.5, λD ≈ 9.6: the
+    explicit spring (dt = 0 in the solve) would carry h past −8 h0."""
+    from hpc_lfdem.pairs import lubrication
+    text = scene_text(n=2, phi=0.002, ratio=1.0, small_share=1.0, mode="rate", rate=1e-9,
+                      lubrication="normal", contact={"kn": 1e4, "mu": 1.0})
+    h0 = -0.002
+    sim = make_sim(text, [[20.0, 20.0], [22.0 + h0, 20.0]], [1.0, 1.0])
+    c = np.zeros(18)
+    lubrication.coefficients(1.0, 1.0, h0, False, 1e-3, c)
+    kn, dash = sim.params[5], sim.params[8]
+    big = 0.5
+    owner = np.argsort(sim.gid)
+    def hdot(dt):
+        v = sim.solve(dt=dt).v[owner]
+        return v[1, 0] - v[0, 0]
+    expect = 2.0 * kn * (-h0) / (1.0 + 2.0 * (c[0] + dash + kn * big))
+    assert abs(hdot(big) - expect) <= 1e-10 * abs(expect)
+    lam = 2.0 * kn / (1.0 + 2.0 * (c[0] + dash))
+    assert lam * big > 9.0
+    assert abs((h0 + hdot(big) * big) - h0 / (1.0 + lam * big)) <= 1e-10 * abs(h0)
+    assert h0 + hdot(0.0) * big > -8.0 * h0          # explicit: sign flip and growth
+
+
+def test_jammed_packing_comes_to_rest():
+    """A packing above jamming (N = 100, φ = 0.84, μ = 100) under a stress σ = 1 it can hold
+    comes to rest: over the last 50 of 400 steps |γ̇| < 1e-6 (measured ~7e-9; with explicit
+    normal springs it stays at ~1e-3, flipping sign nearly every step)."""
+    text = scene_text(n=100, phi=0.84, ratio=1.4, mode="stress", stress=1.0,
+                      contact={"kn": 1e4, "mu": 100.0}, repulsion={"F0": 1.0, "length": 0.05})
+    sim = make_sim(text)
+    rates = [sim.step().shear_rate for _ in range(400)]
+    assert np.abs(rates[-50:]).max() < 1e-6, np.abs(rates[-50:]).max()
