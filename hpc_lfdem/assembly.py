@@ -184,7 +184,7 @@ def advance_histories(pos_new, radius, pi, pj, params, xi, state, v, omega_inf, 
         vp[5] = v[j, 2] + omega_inf
         dvx = shear_rate * (pos_old[j, 1] - pos_old[i, 1])
         state[p] = contact.update_history(radius[i], radius[j], dx, dy, h, xi[p], vp, dvx, dt,
-                                          kn, kt, mu)
+                                          kn, kt, mu, state[p] == contact.SLIDING)
 
 
 @njit(cache=True)

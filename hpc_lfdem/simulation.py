@@ -273,13 +273,13 @@ class Simulation:
         if dt > 1.5 * allowed:
             dt = allowed
             sol = self.solve(dt=half * dt)
-        pos0, xi0 = self.pos.copy(), self.xi.copy()
+        pos0, xi0, state0 = self.pos.copy(), self.xi.copy(), self.state.copy()
         shift0, pos_all0 = self.shift, self.pos_all
         use = sol
         if self.scene.run.integrator == "midpoint":
             self._advance(pos0, pos_all0, sol, 0.5 * dt, shift0)
             use = self.solve(dt=0.5 * dt)
-            self.xi[:] = xi0
+            self.xi[:], self.state[:] = xi0, state0
             pos_mid = self.pos_all
             self._advance(pos0, pos_mid, use, dt, shift0)
         else:

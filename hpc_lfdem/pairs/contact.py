@@ -69,23 +69,36 @@ def implicit_spring(ai, aj, dx, dy, dyij, coeff, q, R, ge):
 
 
 @njit(cache=True)
-def update_history(a0, a1, dx, dy, h, xi, v, affine_dvx, dt, kn, kt, mu):
+def update_history(a0, a1, dx, dy, h, xi, v, affine_dvx, dt, kn, kt, mu, was_sliding):
     """Advance the tangential history xi (2,) by the tangential relative displacement of the
     contact points over dt, project it on the current tangent line and apply the Coulomb
     limit. v (6,) are total velocities minus the affine ones; affine_dvx is γ̇ (y1 − y0), the
     affine x velocity of 1 relative to 0 (ambient rotation Ω∞ = −γ̇/2 cancels between the
-    contact points only in part, so it is passed in v as total ω). Returns the state."""
+    contact points only in part, so it is passed in v as total ω). Returns the state.
+
+    A contact that was sliding and whose history now points the other way has stopped within
+    the step: Coulomb friction only resists slip, so the reversal came from the explicit force
+    at the limit overshooting, not from the flow. It sticks where it stopped (its old history,
+    at the limit) and the next, implicit, solve decides whether it unloads or slides on.
+    Without this, light contacts whose elastic range 2 μ kn |h| / kt is shorter than a step's
+    slip chatter from one limit to the other every step."""
     if mu == 0.0:
         xi[0] = 0.0
         xi[1] = 0.0
         return FRICTIONLESS
+    x0, x1 = xi[0], xi[1]
     # velocity of 1's contact point relative to 0's: V1 − V0 − (a0 ω0 + a1 ω1) ẑ × d
     w = a0 * v[2] + a1 * v[5]
     rvx = v[3] - v[0] + affine_dvx + w * dy
     rvy = v[4] - v[1] - w * dx
     xi[0] += rvx * dt
     xi[1] += rvy * dt
-    return project(dx, dy, h, xi, kn, kt, mu)
+    state = project(dx, dy, h, xi, kn, kt, mu)
+    if was_sliding and xi[0] * x0 + xi[1] * x1 < 0.0:
+        xi[0], xi[1] = x0, x1
+        project(dx, dy, h, xi, kn, kt, mu)
+        return NON_SLIDING
+    return state
 
 
 @njit(cache=True)

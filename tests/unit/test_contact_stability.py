@@ -95,3 +95,58 @@ def test_jammed_packing_comes_to_rest():
     sim = make_sim(text)
     rates = [sim.step().shear_rate for _ in range(400)]
     assert np.abs(rates[-50:]).max() < 1e-6, np.abs(rates[-50:]).max()
+
+
+def test_sliding_contact_that_reverses_sticks_where_it_stopped():
+    """contact.update_history for a contact along d = +x (tangent ±y), overlap 1e-4, μ = 0.5,
+    kn = 1e4, kt = 5e3: the Coulomb limit is |ξ| = μ kn |h| / kt = 1e-4. A sliding contact at
+    ξ = −1e-4 carried by a slip of +3e-4 in one step (past the opposite limit) sticks at its old
+    history, non-sliding; the same slip on a contact that was not sliding ends at the +limit,
+    sliding; a sliding contact slipping on the same way stays sliding at the limit."""
+    from hpc_lfdem.pairs import contact
+    kn, kt, mu, h = 1e4, 5e3, 0.5, -1e-4
+    lim = mu * kn * (-h) / kt
+    v = np.zeros(6)
+    v[4] = 3e-4          # sphere 1 moves +y: contact points slip +3e-4 in dt = 1
+
+    def run(xi0, was_sliding, slip=v):
+        xi = np.array([0.0, xi0])
+        st = contact.update_history(1.0, 1.0, 1.0, 0.0, h, xi, slip, 0.0, 1.0, kn, kt, mu,
+                                    was_sliding)
+        return st, xi
+
+    st, xi = run(-lim, True)
+    assert st == contact.NON_SLIDING and np.allclose(xi, [0.0, -lim], rtol=0, atol=1e-15)
+    st, xi = run(-lim, False)
+    assert st == contact.SLIDING and np.isclose(xi[1], lim, rtol=1e-12)
+    st, xi = run(lim, True)
+    assert st == contact.SLIDING and np.isclose(xi[1], lim, rtol=1e-12)
+
+
+def test_light_sliding_contacts_do_not_chatter():
+    """A light packing (N = 500, φ = 0.83, μ = 0.5, σ = 1; overlaps ~2e-4, so the elastic range
+    4 μ |h| ~ 4e-4 is shorter than the slip of up to disp_max = 2e-3 a step) comes to rest:
+    over steps 300–400 fewer than 0.5 % of the contacts reverse their tangential history from
+    one step to the next, and |γ̇| < 1e-6 over the last 50. Measured 0.007 % and 7e-9; without
+    the stick-on-reversal rule 3.7 % (sliding contacts flipping between the two Coulomb limits
+    every step) and 1e-5."""
+    text = scene_text(n=500, phi=0.83, ratio=1.4, mode="stress", stress=1.0,
+                      contact={"kn": 1e4, "mu": 0.5}, repulsion={"F0": 1.0, "length": 0.05})
+    sim = make_sim(text)
+    rates = []
+    seen = flips = 0
+    for k in range(400):
+        key = sim.gid_all[sim.pi] * sim.n_total + sim.gid_all[sim.pj]
+        touching = sim.state >= 2
+        before = dict(zip(key[touching].tolist(), sim.xi[touching].copy()))
+        rates.append(sim.step().shear_rate)
+        if k < 300:
+            continue
+        key = sim.gid_all[sim.pi] * sim.n_total + sim.gid_all[sim.pj]
+        for kk, x in zip(key[sim.state >= 2].tolist(), sim.xi[sim.state >= 2]):
+            if kk in before:
+                seen += 1
+                flips += float(x @ before[kk]) < 0.0
+    assert seen > 10000
+    assert flips < 0.005 * seen, (flips, seen)
+    assert np.abs(rates[-50:]).max() < 1e-6, np.abs(rates[-50:]).max()

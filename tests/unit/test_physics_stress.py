@@ -110,7 +110,10 @@ def test_rate_control_at_the_stress_controlled_rate_gives_the_stress_back():
 
 
 def _check_coulomb(sim, mu):
-    """|kt ξ| ≤ μ kn |h| at every contact; sliding ⇔ at the limit. Tolerance: the gap h is a
+    """|kt ξ| ≤ μ kn |h| at every contact; sliding ⇒ at the limit, and a contact strictly
+    inside the limit is non-sliding (a contact at the limit may be non-sliding: one whose slip
+    reversed in the step sticks where it stopped, see contact.update_history). Tolerance: the
+    gap h is a
     difference of centre coordinates of size L ~ 30, so it carries a round-off of ~1e-15 L,
     and contacts() (np.hypot) and the numba pair loop (sqrt of squares) round differently:
     we allow μ kn·1e-13 L on the force, i.e. a 3e-12 uncertainty on h (it was seen at 1e-11
@@ -123,7 +126,8 @@ def _check_coulomb(sim, mu):
     at_limit = np.abs(np.abs(ft) - mu * fn) <= tol
     if mu > 0:
         assert np.all(np.isin(state, (2, 3)))
-        assert np.array_equal(state == 3, at_limit)      # sliding ⇔ at the Coulomb limit
+        assert np.all(at_limit[state == 3])              # sliding ⇒ at the Coulomb limit
+        assert np.all(state[~at_limit] == 2)            # inside the limit ⇒ non-sliding
     else:
         assert np.all(state == 1) and np.all(ft == 0.0)
     return state
