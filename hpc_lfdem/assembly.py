@@ -166,16 +166,21 @@ def advance_histories(pos_new, radius, pi, pj, params, xi, state, v, omega_inf, 
                       pos_old, dt):
     """Contact histories after a step: ξ += (tangential relative velocity) dt for pairs in
     contact at the new positions, projected and Coulomb-clipped with the new geometry; ξ = 0
-    and state 0 for pairs not in contact. v non-affine velocities at the old positions."""
+    and state 0 for pairs not in contact. A contact that forms in the step starts with ξ = 0,
+    non-sliding (as LF-DEM's Contact::activate): the step's slip happened before the spheres
+    touched. v non-affine velocities at the old positions."""
     con_on, kn, kt, mu = params[4], params[5], params[6], params[7]
     vp = np.zeros(6)
     for p in range(len(pi)):
         i, j = pi[p], pj[p]
         dx, dy, r, h = _geometry(pos_new, radius, i, j)
-        if con_on == 0 or h >= 0.0:
+        if con_on == 0 or h >= 0.0 or state[p] == contact.NONE:
             xi[p, 0] = 0.0
             xi[p, 1] = 0.0
-            state[p] = contact.NONE
+            if con_on == 0 or h >= 0.0:
+                state[p] = contact.NONE
+            else:
+                state[p] = contact.NON_SLIDING if mu > 0.0 else contact.FRICTIONLESS
             continue
         for k in range(2):
             vp[k] = v[i, k]

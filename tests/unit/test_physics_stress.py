@@ -155,6 +155,8 @@ def test_contact_force_direction_and_tangential_sign():
     text = scene_text(n=2, phi=0.01, ratio=1.0, small_share=1.0, mode="rate", rate=1.0,
                       lubrication=None, contact={"kn": 10.0, "mu": 1.0})
     sim = make_sim(text, [[5.0, 5.0], [5.0, 6.99]], [1.0, 1.0])
+    sim.step()                  # the contact forms (no history yet: ξ = 0)
+    assert sim.state[0] == 2 and np.all(sim.xi[0] == 0.0)
     sim.step()
     keys, state, fn, ft = sim.contacts()
     # t = ẑ × d with d = +y is −x; ξ along +x, so kt ξ·t < 0
@@ -170,6 +172,7 @@ def test_snapshot_contact_forces_follow_the_documented_convention(tmp_path):
     text = scene_text(n=2, phi=0.01, ratio=1.0, small_share=1.0, mode="rate", rate=1.0,
                       lubrication=None, contact={"kn": 10.0, "mu": 1.0})
     sim = make_sim(text, [[5.0, 5.0], [5.0, 6.99]], [1.0, 1.0])
+    sim.step()
     sim.step()
     sol = sim.solve()
     w = RunWriter(str(tmp_path / "c.h5"), sim)
