@@ -27,19 +27,23 @@ def _geometry(pos, radius, i, j):
 
 
 @njit(cache=True)
-def pair_terms(pos, radius, pi, pj, slots, params, xi, state, ct, cn, blocks, f_rp, f_ri, coef,
-               fn, active):
+def pair_terms(pos, radius, pi, pj, slots, params, xi, state, dt, blocks, f_rp, f_ri, coef, fn,
+               active):
     """Fill, for every pair: its resistance into `blocks` (unique 3×3 blocks, via slots (m, 4):
     ii, ij, ji, jj), the strain forcing at γ̇ = 1 plus the dashpot's affine term into f_rp
     (n, 3), springs and repulsion into f_ri (n, 3), lubrication coefficients into coef (m, 18),
     the normal spring + repulsion magnitude into fn (m,), and active (m,): 1 for contacts, 2
-    for contacts whose tangential spring is implicit (coefficient ct = kt dt; non-sliding
-    frictional contacts when ct > 0). cn = kn dt: the normal spring's backward-Euler part,
-    which acts like a dashpot of that coefficient on every contact (0 when dt = 0).
+    for contacts whose tangential spring is implicit (non-sliding frictional contacts when
+    dt > 0). dt > 0: the conservative forces are taken at the end of a step of that length
+    (backward Euler): their parts linear in the velocities enter the resistance, kt dt on the
+    tangential relative velocity of stuck contacts, and on the normal relative velocity kn dt
+    for contacts and |dF/dh| dt = F dt / λ for the repulsion, like dashpots.
     params: see `hpc_lfdem.params.pair_params`."""
     lub_on, tangential, delta, cutoff = params[0], params[1] > 0, params[2], params[3]
     con_on, kn, kt, mu, dash = params[4], params[5], params[6], params[7], params[8]
     rep_on, f0, lam = params[9], params[10], params[11]
+    ct = kt * dt if con_on > 0 else 0.0
+    cn = kn * dt if con_on > 0 else 0.0
     q = np.zeros(6)
     R = np.zeros((6, 6))
     ge = np.zeros(6)
@@ -62,14 +66,7 @@ def pair_terms(pos, radius, pi, pj, slots, params, xi, state, ct, cn, blocks, f_
         active[p] = 1 if touching else 0
         fn[p] = 0.0
         if touching:
-            cd = dash + cn
-            contact.dashpot_resistance(dx, dy, cd, R)
-            # affine relative velocity γ̇ (y_j − y_i) e_x at γ̇ = 1, through the dashpot
-            fa = cd * dx * (pos[j, 1] - pos[i, 1])
-            ge[0] += fa * dx
-            ge[1] += fa * dy
-            ge[3] -= fa * dx
-            ge[4] -= fa * dy
+            _normal_damper(dx, dy, pos[j, 1] - pos[i, 1], dash + cn, R, ge)
             contact.spring_forces(ai, aj, dx, dy, h, xi[p, 0], xi[p, 1], kn, kt, f)
             fn[p] = -kn * h
             if ct > 0.0 and mu > 0.0 and state[p] != contact.SLIDING:
@@ -82,6 +79,8 @@ def pair_terms(pos, radius, pi, pj, slots, params, xi, state, ct, cn, blocks, f_
             f[1] -= fr * dy
             f[3] += fr * dx
             f[4] += fr * dy
+            if dt > 0.0 and 0.0 < h < repulsion.RANGE * lam:
+                _normal_damper(dx, dy, pos[j, 1] - pos[i, 1], dt * fr / lam, R, ge)
         for k in range(3):
             f_rp[i, k] += ge[k]
             f_rp[j, k] += ge[3 + k]
@@ -97,6 +96,18 @@ def pair_terms(pos, radius, pi, pj, slots, params, xi, state, ct, cn, blocks, f_
 
 
 @njit(cache=True)
+def _normal_damper(dx, dy, dyij, c, R, ge):
+    """A normal dashpot of coefficient c: into the resistance R (6, 6), and the force of the
+    affine relative velocity γ̇ (y_j − y_i) e_x at γ̇ = 1 into the strain forcing ge (6,)."""
+    contact.dashpot_resistance(dx, dy, c, R)
+    fa = c * dx * dyij
+    ge[0] += fa * dx
+    ge[1] += fa * dy
+    ge[3] -= fa * dx
+    ge[4] -= fa * dy
+
+
+@njit(cache=True)
 def drag_blocks(radius, n_owned, diag_slots, blocks):
     """One-body Stokes drag: a (translation) and 4a³/3 (rotation), in 6πη0 units."""
     for i in range(n_owned):
@@ -108,15 +119,17 @@ def drag_blocks(radius, n_owned, diag_slots, blocks):
 
 
 @njit(cache=True)
-def pair_stress(pos, radius, pi, pj, params, xi, coef, active, ct, cn, v, shear_rate,
-                with_strain, with_springs, out):
+def pair_stress(pos, radius, pi, pj, params, xi, coef, active, dt, v, shear_rate, with_strain,
+                with_springs, out):
     """Stress sums of the pairs for non-affine velocities v (n, 3) at `shear_rate`:
     out[0] lubrication stresslets (with the M:E term if with_strain), out[1] dashpots and the
-    implicit parts of the springs, cn·u_n normal and ct·u_t tangential (with the affine
-    relative velocity at shear_rate), out[2] contact springs at the current ξ, out[3] repulsion;
-    each (xx, xy, yy). Springs and repulsion only if with_springs."""
+    implicit parts of the springs, kn dt u_n normal and kt dt u_t tangential (with the affine
+    relative velocity at shear_rate), out[2] contact springs at the current ξ, out[3] repulsion
+    (its explicit force if with_springs, its implicit part F dt/λ u_n always); each (xx, xy,
+    yy). Contact springs only if with_springs."""
     kn, kt, dash = params[5], params[6], params[8]
     rep_on, f0, lam = params[9], params[10], params[11]
+    ct, cn = kt * dt, kn * dt       # used on contacts only (active), which need contacts on
     vp = np.zeros(6)
     s = np.zeros(3)
     f = np.zeros(6)
@@ -132,10 +145,11 @@ def pair_stress(pos, radius, pi, pj, params, xi, coef, active, ct, cn, v, shear_
             lubrication.stresslet(dx, dy, coef[p], vp, shear_rate if with_strain else 0.0, s)
             for k in range(3):
                 out[0, k] += s[k]
+        # relative normal velocity, affine part at shear_rate included
+        dyij = pos[j, 1] - pos[i, 1]
+        rel = (vp[3] - vp[0] + shear_rate * dyij) * dx + (vp[4] - vp[1]) * dy
         if active[p] >= 1:
-            # dashpot and implicit normal spring, force on j: −(c + cn) ((v_j − v_i + γ̇ Δy e_x)·d) d
-            dyij = pos[j, 1] - pos[i, 1]
-            rel = (vp[3] - vp[0] + shear_rate * dyij) * dx + (vp[4] - vp[1]) * dy
+            # dashpot and implicit normal spring, force on j: −(c + kn dt) rel d
             fj = -(dash + cn) * rel
             _dipole(r, dx, dy, fj * dx, fj * dy, out, 1)
             if active[p] == 2:
@@ -149,9 +163,13 @@ def pair_stress(pos, radius, pi, pj, params, xi, coef, active, ct, cn, v, shear_
                 contact.spring_forces(radius[i], radius[j], dx, dy, h, xi[p, 0], xi[p, 1],
                                       kn, kt, f)
                 _dipole(r, dx, dy, f[3], f[4], out, 2)
-        if with_springs and rep_on > 0:
+        if rep_on > 0:
             fr = repulsion.magnitude(h, f0, lam)
-            _dipole(r, dx, dy, fr * dx, fr * dy, out, 3)
+            if with_springs:
+                _dipole(r, dx, dy, fr * dx, fr * dy, out, 3)
+            if dt > 0.0 and 0.0 < h < repulsion.RANGE * lam:
+                fj = -(dt * fr / lam) * rel        # implicit part, force on j
+                _dipole(r, dx, dy, fj * dx, fj * dy, out, 3)
 
 
 @njit(cache=True)

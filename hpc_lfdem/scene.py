@@ -61,6 +61,8 @@ SCHEMA: dict[str, dict[str, Key]] = {
         "strain": Key(float, 2.0, 0.0, None, lo_open=True, doc="total strain"),
         "disp_max": Key(float, 2e-3, 0.0, 0.1, lo_open=True,
                         doc="largest non-affine (or sliding) displacement per step, in a"),
+        "dt_max": Key(float, 1e4, 0.0, None, lo_open=True,
+                      doc="longest step, in 1/γ̇0: bounds dt where a jammed packing comes to rest"),
         "integrator": Key(str, "euler", choices=("euler", "midpoint")),
         "snapshot_every": Key(float, 0.1, 0.0, None, lo_open=True, doc="strain between snapshots"),
         "timeseries_every": Key(int, 1, 1, None, doc="steps between time-series rows"),

@@ -36,7 +36,7 @@ class Solution:
     v_rp: np.ndarray
     v_ri: np.ndarray
     shear_rate: float
-    eta_e: float                  # lubrication + dashpot viscosity per unit rate (xy)
+    eta_e: float                  # viscosity per unit rate (xy) of the velocity-linear pair terms
     stress_hydro: np.ndarray      # solvent, lubrication stresslets (both parts)
     stress_contact: np.ndarray    # springs and dashpots
     stress_repulsive: np.ndarray
@@ -185,12 +185,10 @@ class Simulation:
     def solve(self, external: np.ndarray | None = None, dt: float = 0.0) -> Solution:
         """Velocities and stresses at the current positions (pos_all). `external` (n, 3):
         optional force and torque on the owned particles (rate-independent), for checks.
-        dt > 0: the contact springs (normal, and tangential of non-sliding contacts) are taken
-        at the end of a step of that length (backward Euler, stable for any dt: explicit
-        springs let a jammed packing rattle at the disp_max limit, see docs/physics.md);
-        dt = 0: springs as they are."""
-        ct = self.params[6] * dt if self.params[4] > 0 else 0.0
-        cn = self.params[5] * dt if self.params[4] > 0 else 0.0
+        dt > 0: the conservative pair forces (contact springs, normal and tangential of
+        non-sliding contacts, and the repulsion) are taken at the end of a step of that length
+        (backward Euler, stable for any dt: explicit ones let a jammed packing rattle at the
+        disp_max limit, see docs/physics.md); dt = 0: the forces as they are."""
         t0 = time.perf_counter()
         nb = self.solver.pattern.n_blocks
         m, n_all = len(self.pi), len(self.pos_all)
@@ -201,8 +199,8 @@ class Simulation:
         fn = np.zeros(m)
         active = np.zeros(m, dtype=np.int8)
         assembly.pair_terms(self.pos_all, self.radius_all, self.pi, self.pj, self.slots,
-                            self.params, self.xi, self.state, ct, cn, blocks, f_rp, f_ri,
-                            coef, fn, active)
+                            self.params, self.xi, self.state, dt, blocks, f_rp, f_ri, coef,
+                            fn, active)
         assembly.drag_blocks(self.radius, self.n, self.diag_slots, blocks)
         if external is not None:
             f_ri[:self.n] += external
@@ -218,12 +216,12 @@ class Simulation:
         s_rp = np.zeros((4, 3))
         s_ri = np.zeros((4, 3))
         args = (self.pos_all, self.radius_all, self.pi, self.pj, self.params, self.xi, coef,
-                active, ct, cn)
+                active, dt)
         assembly.pair_stress(*args, v_rp, 1.0, True, False, s_rp)
         assembly.pair_stress(*args, v_ri, 0.0, False, True, s_ri)
         both = allsum(self.comm, np.stack([s_rp, s_ri])) * (SIX_PI / self.area)
         s_rp, s_ri = both[0], both[1]
-        eta_e = s_rp[0, 1] + s_rp[1, 1]
+        eta_e = s_rp[0, 1] + s_rp[1, 1] + s_rp[3, 1]
         sigma_ri = s_ri.sum(axis=0)[1]
         if self.scene.flow.mode == "stress":
             rate = (self.scene.flow.stress - sigma_ri) / (self.solvent + eta_e)
@@ -236,7 +234,7 @@ class Simulation:
         self.timers["stress"] += t3 - t2
         hydro = solvent + rate * s_rp[0] + s_ri[0]
         cont = rate * s_rp[1] + s_ri[1] + s_ri[2]
-        rep = s_ri[3]
+        rep = rate * s_rp[3] + s_ri[3]
         return Solution(v=rate * v_rp + v_ri, v_rp=v_rp, v_ri=v_ri, shear_rate=rate,
                         eta_e=eta_e, stress_hydro=hydro, stress_contact=cont,
                         stress_repulsive=rep, stress_total=hydro + cont + rep, f_rp=f_rp,
@@ -244,13 +242,15 @@ class Simulation:
 
     def time_step(self, sol: Solution) -> float:
         """dt so that the largest non-affine displacement, sliding displacement and affine
-        displacement over one radius stay below run.disp_max."""
+        displacement over one radius stay below run.disp_max, and at most run.dt_max."""
         vmax = float(np.max(np.hypot(sol.v[:self.n, 0], sol.v[:self.n, 1]), initial=0.0))
         vslide = assembly.max_sliding_speed(self.pos_all, self.radius_all, self.pi, self.pj,
                                             self.state, sol.v, -0.5 * sol.shear_rate,
                                             sol.shear_rate)
         speed = allmax(self.comm, max(vmax, vslide, abs(sol.shear_rate)))
-        return self.scene.run.disp_max / max(speed, 1e-300)
+        # at rest (a jammed packing, all velocities falling geometrically) the rule alone
+        # would let dt, and kn dt in the matrix, grow until they overflow
+        return min(self.scene.run.disp_max / max(speed, 1e-300), self.scene.run.dt_max)
 
     def _move(self, pos0: np.ndarray, sol: Solution, dt: float) -> None:
         """Positions pos0 advanced by dt with the velocities of sol (owned and ghosts)."""

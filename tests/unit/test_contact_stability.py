@@ -89,12 +89,19 @@ def test_normal_spring_is_backward_euler():
 def test_jammed_packing_comes_to_rest():
     """A packing above jamming (N = 100, φ = 0.84, μ = 100) under a stress σ = 1 it can hold
     comes to rest: over the last 50 of 400 steps |γ̇| < 1e-6 (measured ~7e-9; with explicit
-    normal springs it stays at ~1e-3, flipping sign nearly every step)."""
+    normal springs it stays at ~1e-3, flipping sign nearly every step), with the step held at
+    run.dt_max once the velocities have fallen."""
     text = scene_text(n=100, phi=0.84, ratio=1.4, mode="stress", stress=1.0,
                       contact={"kn": 1e4, "mu": 100.0}, repulsion={"F0": 1.0, "length": 0.05})
-    sim = make_sim(text)
-    rates = [sim.step().shear_rate for _ in range(400)]
+    sim = make_sim(text, overrides=["run.dt_max=1.0"])
+    rates, dts = [], []
+    for _ in range(400):
+        rates.append(sim.step().shear_rate)
+        dts.append(sim.dt)
     assert np.abs(rates[-50:]).max() < 1e-6, np.abs(rates[-50:]).max()
+    # at rest the displacement rule alone lets dt grow without bound (to 1e289 in a long
+    # run, where kn dt overflows); run.dt_max bounds it, and the packing stays at rest
+    assert max(dts) == 1.0 and dts[-1] == 1.0
 
 
 def test_sliding_contact_that_reverses_sticks_where_it_stopped():
@@ -150,3 +157,25 @@ def test_light_sliding_contacts_do_not_chatter():
     assert seen > 10000
     assert flips < 0.005 * seen, (flips, seen)
     assert np.abs(rates[-50:]).max() < 1e-6, np.abs(rates[-50:]).max()
+
+
+def test_repulsion_is_backward_euler():
+    """Two equal spheres at gap h0 = λ, not touching, no flow: the solve at step length D gives
+    ḣ = 2 F / (a + 2 (X^A + F D / λ)), F = F0 exp(−h0/λ): the repulsion taken at the end of the
+    step, linearised (|dF/dh| = F/λ), to 1e-10. Explicit, a rattler held by repulsion alone
+    relaxes at λ_r = 2 (F/λ) / (a + 2 X^A) ≈ 1.4 here and would oscillate for D > 2/λ_r."""
+    from hpc_lfdem.pairs import lubrication
+    text = scene_text(n=2, phi=0.002, ratio=1.0, small_share=1.0, mode="rate", rate=1e-9,
+                      lubrication="normal", repulsion={"F0": 1.0, "length": 0.05})
+    lam, h0, big = 0.05, 0.05, 5.0
+    sim = make_sim(text, [[20.0, 20.0], [22.0 + h0, 20.0]], [1.0, 1.0])
+    c = np.zeros(18)
+    lubrication.coefficients(1.0, 1.0, h0, False, 1e-3, c)
+    force = np.exp(-h0 / lam)
+    owner = np.argsort(sim.gid)
+    v = sim.solve(dt=big).v[owner]
+    expect = 2.0 * force / (1.0 + 2.0 * (c[0] + force * big / lam))
+    assert abs((v[1, 0] - v[0, 0]) - expect) <= 1e-10 * expect
+    v0 = sim.solve(dt=0.0).v[owner]
+    assert abs((v0[1, 0] - v0[0, 0]) - 2.0 * force / (1.0 + 2.0 * c[0])) <= 1e-10 * expect
+    assert big * 2.0 * (force / lam) / (1.0 + 2.0 * c[0]) > 2.0

@@ -41,9 +41,8 @@ def independent_sigma_xy(sim, sol):
     f1, f2 = np.zeros_like(sol.f_rp), np.zeros_like(sol.f_rp)
     fn, act = np.zeros(len(sim.pi)), np.zeros(len(sim.pi), np.int8)
     assembly.pair_terms(sim.pos_all, sim.radius_all, sim.pi, sim.pj, sim.slots, sim.params,
-                        sim.xi, sim.state, 0.0, 0.0, blocks, f1, f2, coef, fn, act)
-    assembly.pair_stress(*args, coef, act, 0.0, 0.0, np.zeros_like(sol.v), 1.0, True, False,
-                         strain)
+                        sim.xi, sim.state, 0.0, blocks, f1, f2, coef, fn, act)
+    assembly.pair_stress(*args, coef, act, 0.0, np.zeros_like(sol.v), 1.0, True, False, strain)
     bare = strain[0, 1] + strain[1, 1]
     # force dipoles
     d = sim.pos_all[sim.pj] - sim.pos_all[sim.pi]
