@@ -192,13 +192,15 @@ def advance_histories(pos_new, radius, pi, pj, params, xi, state, v, omega_inf, 
     for p in range(len(pi)):
         i, j = pi[p], pj[p]
         dx, dy, r, h = _geometry(pos_new, radius, i, j)
-        if con_on == 0 or h >= 0.0 or state[p] == contact.NONE:
+        if con_on == 0 or h >= 0.0:
             xi[p, 0] = 0.0
             xi[p, 1] = 0.0
-            if con_on == 0 or h >= 0.0:
-                state[p] = contact.NONE
-            else:
-                state[p] = contact.NON_SLIDING if mu > 0.0 else contact.FRICTIONLESS
+            state[p] = contact.NONE
+            continue
+        if state[p] == contact.NONE:         # the contact formed during this step
+            xi[p, 0] = 0.0
+            xi[p, 1] = 0.0
+            state[p] = contact.NON_SLIDING if mu > 0.0 else contact.FRICTIONLESS
             continue
         for k in range(2):
             vp[k] = v[i, k]
