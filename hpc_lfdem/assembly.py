@@ -145,9 +145,11 @@ def pair_stress(pos, radius, pi, pj, params, xi, coef, active, dt, v, shear_rate
             lubrication.stresslet(dx, dy, coef[p], vp, shear_rate if with_strain else 0.0, s)
             for k in range(3):
                 out[0, k] += s[k]
-        # relative normal velocity, affine part at shear_rate included
-        dyij = pos[j, 1] - pos[i, 1]
-        rel = (vp[3] - vp[0] + shear_rate * dyij) * dx + (vp[4] - vp[1]) * dy
+        implicit_rep = rep_on > 0 and dt > 0.0 and 0.0 < h < repulsion.RANGE * lam
+        if active[p] >= 1 or implicit_rep:
+            # relative normal velocity, affine part at shear_rate included
+            dyij = pos[j, 1] - pos[i, 1]
+            rel = (vp[3] - vp[0] + shear_rate * dyij) * dx + (vp[4] - vp[1]) * dy
         if active[p] >= 1:
             # dashpot and implicit normal spring, force on j: −(c + kn dt) rel d
             fj = -(dash + cn) * rel
@@ -167,7 +169,7 @@ def pair_stress(pos, radius, pi, pj, params, xi, coef, active, dt, v, shear_rate
             fr = repulsion.magnitude(h, f0, lam)
             if with_springs:
                 _dipole(r, dx, dy, fr * dx, fr * dy, out, 3)
-            if dt > 0.0 and 0.0 < h < repulsion.RANGE * lam:
+            if implicit_rep:
                 fj = -(dt * fr / lam) * rel        # implicit part, force on j
                 _dipole(r, dx, dy, fj * dx, fj * dy, out, 3)
 

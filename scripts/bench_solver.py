@@ -68,7 +68,7 @@ def main() -> None:
         # every candidate on the same matrix: set up (options are read here, one solver at a
         # time), one solve for the analysis, then the timed solves taken in turn over the
         # candidates, so that the machine's slow spells fall on all of them alike
-        ready, times, rows = {}, {}, {}
+        ready, times, rows, last = {}, {}, {}, {}
         for name, opts in CANDIDATES.items():
             if (comm.size > 1 and name in SERIAL_ONLY) or (a.only and name not in a.only):
                 continue
@@ -91,12 +91,13 @@ def main() -> None:
                 times[name].append(time.perf_counter() - t)
                 if ref is None:
                     ref = sol.v[:sim.n]
-                err = np.abs(sol.v[:sim.n] - ref).max() / max(np.abs(ref).max(), 1e-300)
-                err = comm.allreduce(err, op=MPI.MAX)
-                st = s.factor_stats()
-                extra = (f"  {st['ordering']}, {st['flops']:.2e} flop" if st else "")
-                rows[name] = (f"{n:6d} {name:>22} {1e3 * np.median(times[name]):9.2f} "
-                              f"{s.iterations:6d} {err:9.1e}  {s.describe()}{extra}")
+                last[name] = np.abs(sol.v[:sim.n] - ref).max() / max(np.abs(ref).max(), 1e-300)
+        for name, s in ready.items():
+            err = comm.allreduce(last[name], op=MPI.MAX)
+            st = s.factor_stats()
+            extra = (f"  {st['ordering']}, {st['flops']:.2e} flop" if st else "")
+            rows[name] = (f"{n:6d} {name:>22} {1e3 * np.median(times[name]):9.2f} "
+                          f"{s.iterations:6d} {err:9.1e}  {s.describe()}{extra}")
         for name in CANDIDATES:
             if name in rows:
                 lines.append(rows[name])
