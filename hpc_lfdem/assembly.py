@@ -13,7 +13,7 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
-from hpc_lfdem.pairs import contact, lubrication, repulsion
+from hpc_lfdem.pairs import contact, dashpot, lubrication, repulsion
 
 N_COEF = 18
 
@@ -27,65 +27,76 @@ def _geometry(pos, radius, i, j):
 
 
 @njit(cache=True)
-def pair_terms(pos, radius, pi, pj, slots, params, xi, state, dt, blocks, f_rp, f_ri, coef, fn,
+def pair_terms(pos, radius, pi, pj, slots, P, xi, state, dt, blocks, f_rp, f_c, f_r, coef, fn,
                active):
     """Fill, for every pair: its resistance into `blocks` (unique 3×3 blocks, via slots (m, 4):
-    ii, ij, ji, jj), the strain forcing at γ̇ = 1 plus the dashpot's affine term into f_rp
-    (n, 3), springs and repulsion into f_ri (n, 3), lubrication coefficients into coef (m, 18),
-    the normal spring + repulsion magnitude into fn (m,), and active (m,): 1 for contacts, 2
-    for contacts whose tangential spring is implicit (non-sliding frictional contacts when
-    dt > 0). dt > 0: the conservative forces are taken at the end of a step of that length
+    ii, ij, ji, jj), the strain forcing at γ̇ = 1 (lubrication, or the dashpot's affine force)
+    into f_rp (n, 3), the contact springs into f_c and the repulsion into f_r (n, 3), the
+    lubrication (or, in contact, dashpot) coefficients into coef (m, 18), the normal spring +
+    repulsion magnitude into fn (m,), and active (m,): 1 for contacts, 2 for contacts whose
+    tangential spring is implicit.
+
+    A pair in contact (h < 0, with a [contact] block) has no lubrication: LF-DEM's contact
+    dashpot takes its place (pairs/dashpot.py). Explicit scheme (P.implicit = 0, LF-DEM): the
+    springs and the repulsion are those of the current positions and histories, and dt does
+    not enter. Implicit scheme and dt > 0: they are taken at the end of a step of that length
     (backward Euler): their parts linear in the velocities enter the resistance, kt dt on the
-    tangential relative velocity of stuck contacts, and on the normal relative velocity kn dt
-    for contacts and |dF/dh| dt = F dt / λ for the repulsion, like dashpots.
-    params: see `hpc_lfdem.params.pair_params`."""
-    lub_on, tangential, delta, cutoff = params[0], params[1] > 0, params[2], params[3]
-    con_on, kn, kt, mu, dash = params[4], params[5], params[6], params[7], params[8]
-    rep_on, f0, lam = params[9], params[10], params[11]
-    ct = kt * dt if con_on > 0 else 0.0
-    cn = kn * dt if con_on > 0 else 0.0
+    tangential relative velocity of stuck contacts, kn dt on the normal one of contacts and
+    |dF/dh| dt = F dt / λ on that of repelling pairs, like dashpots. P: `params.PairParams`."""
+    implicit = P.implicit > 0 and dt > 0.0
     q = np.zeros(6)
     R = np.zeros((6, 6))
     ge = np.zeros(6)
     f = np.zeros(6)
+    fr_ = np.zeros(6)
     c = np.zeros(N_COEF)
+    scratch = np.zeros(2)
     for p in range(len(pi)):
         i, j = pi[p], pj[p]
         dx, dy, r, h = _geometry(pos, radius, i, j)
         R[:, :] = 0.0
         ge[:] = 0.0
         f[:] = 0.0
+        fr_[:] = 0.0
         c[:] = 0.0
         ai, aj = radius[i], radius[j]
-        if lub_on > 0 and 2.0 * h / (ai + aj) < cutoff:
-            lubrication.coefficients(ai, aj, h, tangential, delta, c)
-            lubrication.resistance(dx, dy, c, R)
-            lubrication.strain_forcing(dx, dy, c, ge)
-        coef[p, :] = c
-        touching = h < 0.0 and con_on > 0
+        dyij = pos[j, 1] - pos[i, 1]
+        touching = h < 0.0 and P.contact > 0
         active[p] = 1 if touching else 0
         fn[p] = 0.0
         if touching:
-            _normal_damper(dx, dy, pos[j, 1] - pos[i, 1], dash + cn, R, ge)
+            dashpot.coefficients(ai, aj, P.dash_normal, P.dash_tangential, c)
+            lubrication.resistance(dx, dy, c, R)
+            dashpot.strain_forcing(ai, aj, dx, dy, dyij, c, ge, scratch)
+            kn, kt = stiffness(ai, aj, P)
             contact.spring_forces(ai, aj, dx, dy, h, xi[p, 0], xi[p, 1], kn, kt, f)
             fn[p] = -kn * h
-            if ct > 0.0 and mu > 0.0 and state[p] != contact.SLIDING:
-                contact.implicit_spring(ai, aj, dx, dy, pos[j, 1] - pos[i, 1], ct, q, R, ge)
-                active[p] = 2
-        if rep_on > 0:
-            fr = repulsion.magnitude(h, f0, lam)
+            if implicit:
+                _normal_damper(dx, dy, dyij, kn * dt, R, ge)
+                if P.mu > 0.0 and state[p] != contact.SLIDING:
+                    contact.implicit_spring(ai, aj, dx, dy, dyij, kt * dt, q, R, ge)
+                    active[p] = 2
+        elif P.lubrication > 0 and 2.0 * h / (ai + aj) < P.cutoff:
+            lubrication.coefficients(ai, aj, h, P.tangential > 0, P.delta, c)
+            lubrication.resistance(dx, dy, c, R)
+            lubrication.strain_forcing(dx, dy, c, ge)
+        coef[p, :] = c
+        if P.repulsion > 0:
+            fr = repulsion.magnitude(ai, aj, h, P.f0, P.length)
             fn[p] += fr
-            f[0] -= fr * dx
-            f[1] -= fr * dy
-            f[3] += fr * dx
-            f[4] += fr * dy
-            if dt > 0.0 and 0.0 < h < repulsion.RANGE * lam:
-                _normal_damper(dx, dy, pos[j, 1] - pos[i, 1], dt * fr / lam, R, ge)
+            fr_[0] = -fr * dx
+            fr_[1] = -fr * dy
+            fr_[3] = fr * dx
+            fr_[4] = fr * dy
+            if implicit and 0.0 < h < repulsion.RANGE * P.length:
+                _normal_damper(dx, dy, dyij, dt * fr / P.length, R, ge)
         for k in range(3):
             f_rp[i, k] += ge[k]
             f_rp[j, k] += ge[3 + k]
-            f_ri[i, k] += f[k]
-            f_ri[j, k] += f[3 + k]
+            f_c[i, k] += f[k]
+            f_c[j, k] += f[3 + k]
+            f_r[i, k] += fr_[k]
+            f_r[j, k] += fr_[3 + k]
         s_ii, s_ij, s_ji, s_jj = slots[p, 0], slots[p, 1], slots[p, 2], slots[p, 3]
         for a in range(3):
             for b in range(3):
@@ -93,6 +104,14 @@ def pair_terms(pos, radius, pi, pj, slots, params, xi, state, dt, blocks, f_rp, 
                 blocks[s_ij, a, b] += R[a, 3 + b]
                 blocks[s_ji, a, b] += R[3 + a, b]
                 blocks[s_jj, a, b] += R[3 + a, 3 + b]
+
+
+@njit(cache=True)
+def stiffness(ai, aj, P):
+    """The pair's spring constants: kn and kt scaled by (a_i + a_j)/2, as LF-DEM
+    (Contact::setSpringConstants: kn (a_i + a_j)²/4 times the reduced gap 2h/(a_i + a_j))."""
+    s = 0.5 * (ai + aj)
+    return P.kn * s, P.kt * s
 
 
 @njit(cache=True)
@@ -119,58 +138,68 @@ def drag_blocks(radius, n_owned, diag_slots, blocks):
 
 
 @njit(cache=True)
-def pair_stress(pos, radius, pi, pj, params, xi, coef, active, dt, v, shear_rate, with_strain,
-                with_springs, out):
+def pair_stress(pos, radius, pi, pj, P, xi, coef, active, dt, v, shear_rate, with_strain,
+                forces, out):
     """Stress sums of the pairs for non-affine velocities v (n, 3) at `shear_rate`:
-    out[0] lubrication stresslets (with the M:E term if with_strain), out[1] dashpots and the
-    implicit parts of the springs, kn dt u_n normal and kt dt u_t tangential (with the affine
-    relative velocity at shear_rate), out[2] contact springs at the current ξ, out[3] repulsion
-    (its explicit force if with_springs, its implicit part F dt/λ u_n always); each (xx, xy,
-    yy). Contact springs only if with_springs."""
-    kn, kt, dash = params[5], params[6], params[8]
-    rep_on, f0, lam = params[9], params[10], params[11]
-    ct, cn = kt * dt, kn * dt       # used on contacts only (active), which need contacts on
+    out[0] lubrication stresslets (with the M:E term if with_strain), out[1] the dashpots'
+    r ⊗ F (F from v and, at shear_rate, the affine motion) and the implicit parts of the
+    springs, kn dt u_n normal and kt dt u_t tangential, out[2] contact springs at the current
+    ξ (if forces == 1), out[3] repulsion (its force if forces == 2, its implicit part
+    F dt/λ u_n always); each (xx, xy, yy). dt enters only under the implicit scheme."""
+    implicit = P.implicit > 0 and dt > 0.0
     vp = np.zeros(6)
     s = np.zeros(3)
     f = np.zeros(6)
     q = np.zeros(6)
+    R = np.zeros((6, 6))
+    fa = np.zeros(2)
     for p in range(len(pi)):
         i, j = pi[p], pj[p]
         dx, dy, r, h = _geometry(pos, radius, i, j)
+        ai, aj = radius[i], radius[j]
         for k in range(3):
             vp[k] = v[i, k]
             vp[3 + k] = v[j, k]
-        if coef[p, 0] != 0.0:
+        dyij = pos[j, 1] - pos[i, 1]
+        # relative normal velocity, affine part at shear_rate included
+        rel = (vp[3] - vp[0] + shear_rate * dyij) * dx + (vp[4] - vp[1]) * dy
+        if active[p] >= 1:
+            # the dashpot's force on i, −R v (its force rows) plus that of the affine motion
+            lubrication.resistance(dx, dy, coef[p], R)
+            fix, fiy = 0.0, 0.0
+            for k in range(6):
+                fix -= R[0, k] * vp[k]
+                fiy -= R[1, k] * vp[k]
+            if with_strain:
+                dashpot.affine_force(dx, dy, dyij, coef[p], fa)
+                fix += shear_rate * fa[0]
+                fiy += shear_rate * fa[1]
+            _dipole(r, dx, dy, -fix, -fiy, out, 1)
+            kn, kt = stiffness(ai, aj, P)
+            if implicit:
+                fj = -kn * dt * rel          # implicit normal spring part, force on j
+                _dipole(r, dx, dy, fj * dx, fj * dy, out, 1)
+            if active[p] == 2:
+                # implicit tangential spring part on j: −kt dt u_t t, u_t with the affine motion
+                contact.tangential_vector(ai, aj, dx, dy, q)
+                ut = shear_rate * (-dy * dyij + 0.5 * (ai + aj))
+                for k in range(6):
+                    ut += q[k] * vp[k]
+                _dipole(r, dx, dy, kt * dt * ut * dy, -kt * dt * ut * dx, out, 1)
+            if forces == 1:
+                contact.spring_forces(ai, aj, dx, dy, h, xi[p, 0], xi[p, 1], kn, kt, f)
+                _dipole(r, dx, dy, f[3], f[4], out, 2)
+        elif coef[p, 0] != 0.0:
             s[:] = 0.0
             lubrication.stresslet(dx, dy, coef[p], vp, shear_rate if with_strain else 0.0, s)
             for k in range(3):
                 out[0, k] += s[k]
-        implicit_rep = rep_on > 0 and dt > 0.0 and 0.0 < h < repulsion.RANGE * lam
-        if active[p] >= 1 or implicit_rep:
-            # relative normal velocity, affine part at shear_rate included
-            dyij = pos[j, 1] - pos[i, 1]
-            rel = (vp[3] - vp[0] + shear_rate * dyij) * dx + (vp[4] - vp[1]) * dy
-        if active[p] >= 1:
-            # dashpot and implicit normal spring, force on j: −(c + kn dt) rel d
-            fj = -(dash + cn) * rel
-            _dipole(r, dx, dy, fj * dx, fj * dy, out, 1)
-            if active[p] == 2:
-                # implicit tangential spring part on j: −ct u_t t, u_t with the affine motion
-                contact.tangential_vector(radius[i], radius[j], dx, dy, q)
-                ut = shear_rate * (-dy * dyij + 0.5 * (radius[i] + radius[j]))
-                for k in range(6):
-                    ut += q[k] * vp[k]
-                _dipole(r, dx, dy, ct * ut * dy, -ct * ut * dx, out, 1)
-            if with_springs:
-                contact.spring_forces(radius[i], radius[j], dx, dy, h, xi[p, 0], xi[p, 1],
-                                      kn, kt, f)
-                _dipole(r, dx, dy, f[3], f[4], out, 2)
-        if rep_on > 0:
-            fr = repulsion.magnitude(h, f0, lam)
-            if with_springs:
+        if P.repulsion > 0:
+            fr = repulsion.magnitude(ai, aj, h, P.f0, P.length)
+            if forces == 2:
                 _dipole(r, dx, dy, fr * dx, fr * dy, out, 3)
-            if implicit_rep:
-                fj = -(dt * fr / lam) * rel        # implicit part, force on j
+            if implicit and 0.0 < h < repulsion.RANGE * P.length:
+                fj = -(dt * fr / P.length) * rel        # implicit part, force on j
                 _dipole(r, dx, dy, fj * dx, fj * dy, out, 3)
 
 
@@ -182,19 +211,23 @@ def _dipole(r, dx, dy, fjx, fjy, out, row):
 
 
 @njit(cache=True)
-def advance_histories(pos_new, radius, pi, pj, params, xi, state, v, omega_inf, shear_rate,
+def advance_histories(pos_new, radius, pi, pj, P, xi, state, v, omega_inf, shear_rate,
                       pos_old, dt):
-    """Contact histories after a step: ξ += (tangential relative velocity) dt for pairs in
-    contact at the new positions, projected and Coulomb-clipped with the new geometry; ξ = 0
-    and state 0 for pairs not in contact. A contact that forms in the step starts with ξ = 0,
-    non-sliding (as LF-DEM's Contact::activate): the step's slip happened before the spheres
-    touched. v non-affine velocities at the old positions."""
-    con_on, kn, kt, mu = params[4], params[5], params[6], params[7]
+    """Contact histories after a step, as LF-DEM's Interaction::updateState: for a pair in
+    contact before the step, ξ += (tangential relative velocity of the contact points at the
+    old geometry, with v) dt; then, at the new positions, pairs not in contact get ξ = 0 and
+    state 0, a contact that formed in the step starts with ξ = 0, non-sliding
+    (Contact::activate), and every other ξ is projected on the new tangent line and clipped
+    to the Coulomb limit. v: non-affine velocities at the old positions. Returns the largest
+    tangential relative speed of the contact points over the contacts kept (LF-DEM's
+    max_sliding_velocity, which its next time step takes into account)."""
     vp = np.zeros(6)
+    slip = 0.0
+    stick_on_reversal = P.implicit > 0
     for p in range(len(pi)):
         i, j = pi[p], pj[p]
         dx, dy, r, h = _geometry(pos_new, radius, i, j)
-        if con_on == 0 or h >= 0.0:
+        if P.contact == 0 or h >= 0.0:
             xi[p, 0] = 0.0
             xi[p, 1] = 0.0
             state[p] = contact.NONE
@@ -202,33 +235,21 @@ def advance_histories(pos_new, radius, pi, pj, params, xi, state, v, omega_inf, 
         if state[p] == contact.NONE:         # the contact formed during this step
             xi[p, 0] = 0.0
             xi[p, 1] = 0.0
-            state[p] = contact.NON_SLIDING if mu > 0.0 else contact.FRICTIONLESS
+            state[p] = contact.NON_SLIDING if P.mu > 0.0 else contact.FRICTIONLESS
             continue
         for k in range(2):
             vp[k] = v[i, k]
             vp[3 + k] = v[j, k]
         vp[2] = v[i, 2] + omega_inf
         vp[5] = v[j, 2] + omega_inf
+        dxo, dyo, ro, ho = _geometry(pos_old, radius, i, j)
         dvx = shear_rate * (pos_old[j, 1] - pos_old[i, 1])
-        state[p] = contact.update_history(radius[i], radius[j], dx, dy, h, xi[p], vp, dvx, dt,
-                                          kn, kt, mu, state[p] == contact.SLIDING)
-
-
-@njit(cache=True)
-def max_sliding_speed(pos, radius, pi, pj, state, v, omega_inf, shear_rate):
-    """Largest tangential relative speed of the contact points over sliding contacts."""
-    out = 0.0
-    for p in range(len(pi)):
-        if state[p] != contact.SLIDING:
-            continue
-        i, j = pi[p], pj[p]
-        dx, dy, r, h = _geometry(pos, radius, i, j)
-        w = radius[i] * (v[i, 2] + omega_inf) + radius[j] * (v[j, 2] + omega_inf)
-        rvx = v[j, 0] - v[i, 0] + shear_rate * (pos[j, 1] - pos[i, 1]) + w * dy
-        rvy = v[j, 1] - v[i, 1] - w * dx
-        t = abs(-dy * rvx + dx * rvy)
-        out = max(out, t)
-    return out
+        kn, kt = stiffness(radius[i], radius[j], P)
+        state[p], u = contact.update_history(radius[i], radius[j], dxo, dyo, dx, dy, h, xi[p],
+                                             vp, dvx, dt, kn, kt, P.mu,
+                                             stick_on_reversal and state[p] == contact.SLIDING)
+        slip = max(slip, u)
+    return slip
 
 
 @njit(cache=True)
@@ -245,11 +266,12 @@ def _trial(pos, radius, i, j, xi_p, v, shear_rate, dt, q):
 
 
 @njit(cache=True)
-def coulomb_excess(pos, radius, pi, pj, params, xi, active, v, shear_rate, dt, sign):
+def coulomb_excess(pos, radius, pi, pj, P, xi, active, v, shear_rate, dt, sign):
     """For the contacts whose tangential spring is implicit (active == 2): sign[p] = ±1 (the
     sign of the trial) where the end-of-step spring kt (ξ_t + u_t dt) exceeds μ kn (−h), the
     limit of the explicit sliding force; 0 elsewhere. Returns how many exceed."""
-    kn, kt, mu = params[5], params[6], params[7]
+    # the pair's stiffness scale (a_i + a_j)/2 multiplies both sides: it drops out
+    kn, kt, mu = P.kn, P.kt, P.mu
     q = np.zeros(6)
     count = 0
     for p in range(len(pi)):
@@ -264,12 +286,12 @@ def coulomb_excess(pos, radius, pi, pj, params, xi, active, v, shear_rate, dt, s
 
 
 @njit(cache=True)
-def limit_verdicts(pos, radius, pi, pj, params, xi, pairs, sign, v, shear_rate, dt, verdict):
+def limit_verdicts(pos, radius, pi, pj, P, xi, pairs, sign, v, shear_rate, dt, verdict):
     """For contacts made sliding at the limit in the direction sign, with the velocities v of
     the corrected solution: verdict 0 if the trial from the step's starting histories xi still
     exceeds the limit that way (consistent), 1 if it lies within the limit (the contact
     sticks), 2 if it exceeds it the other way (it slides the other way)."""
-    kn, kt, mu = params[5], params[6], params[7]
+    kn, kt, mu = P.kn, P.kt, P.mu      # the stiffness scale drops out, as above
     q = np.zeros(6)
     for k in range(len(pairs)):
         p = pairs[k]
@@ -284,28 +306,31 @@ def limit_verdicts(pos, radius, pi, pj, params, xi, pairs, sign, v, shear_rate, 
 
 
 @njit(cache=True)
-def slide_at_limit(pos, radius, pi, pj, params, dt, pairs, sign, xi_start, xi, active, q,
+def slide_at_limit(pos, radius, pi, pj, P, dt, pairs, sign, xi_start, xi, active, q,
                    beta):
     """Make the implicit contacts `pairs` slide at the Coulomb limit in the directions `sign`:
     xi set to the limit (xi_start: the step's starting histories), active to 1 (explicit);
-    q (m, 6) their tangential vectors, beta (m, 2) the coefficients of q in the change of the
-    two right-hand sides (rate-proportional: the implicit spring's affine forcing removed;
-    rate-independent: the spring −kt ξ_t replaced by −s μ kn (−h)). The matrix loses
-    kt dt q qᵀ for each."""
-    kn, kt, mu = params[5], params[6], params[7]
-    ct = kt * dt
+    q (m, 6) their tangential vectors times √s (s = (a_i + a_j)/2, the stiffness scale, so
+    that the matrix loses kt dt q qᵀ with the scene's kt for each), beta (m, k) the
+    coefficients of q in the change of the right-hand sides (0, rate-proportional: the
+    implicit spring's affine forcing removed; 1, contact: the spring −kt ξ_t replaced by
+    −s μ kn (−h); further columns unchanged)."""
+    ct = P.kt * dt
     qq = np.zeros(6)
     for k in range(len(pairs)):
         p = pairs[k]
         i, j = pi[p], pj[p]
         dx, dy, r, h = _geometry(pos, radius, i, j)
+        root = (0.5 * (radius[i] + radius[j])) ** 0.5
         contact.tangential_vector(radius[i], radius[j], dx, dy, qq)
-        q[k, :] = qq
+        for a in range(6):
+            q[k, a] = root * qq[a]
         ut_inf = -dy * (pos[j, 1] - pos[i, 1]) + 0.5 * (radius[i] + radius[j])
         xt = xi_start[p, 0] * (-dy) + xi_start[p, 1] * dx
-        limit = mu * kn * (-h)
-        beta[k, 0] = ct * ut_inf
-        beta[k, 1] = kt * xt - sign[k] * limit
-        xi[p, 0] = sign[k] * limit / kt * (-dy)
-        xi[p, 1] = sign[k] * limit / kt * dx
+        limit = P.mu * P.kn * (-h)
+        beta[k, :] = 0.0
+        beta[k, 0] = root * ct * ut_inf
+        beta[k, 1] = root * (P.kt * xt - sign[k] * limit)
+        xi[p, 0] = sign[k] * limit / P.kt * (-dy)
+        xi[p, 1] = sign[k] * limit / P.kt * dx
         active[p] = 1

@@ -124,12 +124,12 @@ def limit_round(sim, corr, x_first, xi, active, v, rate, dt, free):
     if counts.sum() == 0:
         return corr
     if corr is None:
-        corr = LimitCorrection(sim, x_first, sim.params[6] * dt)
+        corr = LimitCorrection(sim, x_first, sim.params.kt * dt)
     flip = np.flatnonzero(verdict == 2)
     if len(flip):                           # slides the other way: new direction and β
         corr.sign[flip] *= -1
         q = np.zeros((len(flip), 6))
-        beta = np.zeros((len(flip), 2))
+        beta = np.zeros((len(flip), x_first.shape[2]))
         assembly.slide_at_limit(*geo, dt, corr.pairs[flip], corr.sign[flip], sim.xi, xi,
                                 active, q, beta)
         corr.beta[flip] = beta
@@ -138,7 +138,7 @@ def limit_round(sim, corr, x_first, xi, active, v, rate, dt, free):
     xi[back], active[back] = sim.xi[back], 2
     corr.remove(stick)
     new = np.flatnonzero(sign)
-    q, beta = np.zeros((len(new), 6)), np.zeros((len(new), 2))
+    q, beta = np.zeros((len(new), 6)), np.zeros((len(new), x_first.shape[2]))
     assembly.slide_at_limit(*geo, dt, new, sign[new], sim.xi, xi, active, q, beta)
     corr.add(new, sign[new], q, beta)
     return corr

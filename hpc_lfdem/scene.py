@@ -64,6 +64,11 @@ SCHEMA: dict[str, dict[str, Key]] = {
         "dt_max": Key(float, 1e4, 0.0, None, lo_open=True,
                       doc="longest step, in 1/γ̇0: bounds dt where a jammed packing comes to rest"),
         "integrator": Key(str, "euler", choices=("euler", "midpoint")),
+        "scheme": Key(str, "explicit", choices=("explicit", "implicit"),
+                      doc="'explicit': LF-DEM's (springs and repulsion at the step's start, dt "
+                          "from every contact's slip); 'implicit': the stabilised variant "
+                          "(springs and repulsion at the step's end, stick on reversal, dt "
+                          "from sliding contacts only): docs/physics.md"),
         "snapshot_every": Key(float, 0.1, 0.0, None, lo_open=True, doc="strain between snapshots"),
         "timeseries_every": Key(int, 1, 1, None, doc="steps between time-series rows"),
         "max_steps": Key(int, 0, 0, None, doc="stop after this many steps (0: no limit)"),
@@ -83,7 +88,8 @@ SCHEMA: dict[str, dict[str, Key]] = {
         "kt": Key(float, 0.0, 0.0, None, doc="tangential stiffness, F0/a (0: kn/2)"),
         "mu": Key(float, 1.0, 0.0, None, doc="Coulomb friction coefficient (0: frictionless)"),
         "relaxation_time": Key(float, 1e-3, 0.0, None,
-                               doc="normal dashpot: coefficient kn·τ, τ in 1/γ̇0"),
+                               doc="normal dashpot (LF-DEM's contact_relaxation_time): 4 kn τ "
+                                   "in place of lubrication's 1/ξ; 0: lubrication's 1/δ"),
         "coulomb_limit": Key(str, "history", choices=("history", "step"),
                              doc="'history': the limit clips the stored histories after each "
                                  "step; 'step': also the tangential forces applied within the "
@@ -259,6 +265,11 @@ def _check_consistency(scene: Scene) -> None:
         raise SceneError(f"lubrication.cutoff = {lub.cutoff}: with model = 'tangential' it "
                          f"must be below 1 - lubrication.delta = {1.0 - lub.delta:g}, so that "
                          "log(1/(ξ+δ)) stays positive")
+    con = scene.contact
+    if con is not None and con.coulomb_limit == "step" and scene.run.scheme != "implicit":
+        raise SceneError("contact.coulomb_limit = 'step' needs run.scheme = 'implicit' (with "
+                         "the explicit scheme the applied tangential forces are the clipped "
+                         "histories, always within the limit)")
     lx, ly = scene.box_lengths()
     reach = interaction_range(scene) + scene.run.skin
     if min(lx, ly) < 2.0 * reach + 1e-9:

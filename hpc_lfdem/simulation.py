@@ -98,7 +98,9 @@ class Simulation:
         self.radius = np.array(rad, dtype=np.float64)
         self.vel = np.zeros((len(self.pos), 3))
         self.phi = math.pi * comm.allreduce(float(np.sum(self.radius**2))) / self.area
-        self.solvent = 1.0 + 2.5 * self.phi
+        # the solvent's own stress, η0 γ̇: LF-DEM (Stress.cpp, since 2016) has no Einstein
+        # 2.5φ term in stress control or in the viscosity, although the paper's text writes it
+        self.solvent = 1.0
         self.strain = 0.0
         self.time = 0.0
         self.shift = 0.0
@@ -107,6 +109,7 @@ class Simulation:
         self.dt = 0.0
         self.dt_next: float | None = None
         self.rebuilds = 0
+        self.slip = 0.0      # largest contact slip speed of the last step (explicit dt rule)
         self.limit_unconverged = 0     # solves whose Coulomb correction hit MAX_LIMIT_ROUNDS
         self.limit_inconsistent = 0    # contacts left sliding against their verdict (summed
                                        # over solves): see FREE_ROUNDS
@@ -150,8 +153,9 @@ class Simulation:
         self.radius_all = self._all(self.radius)
         self.row_all = self._all(self.row)
         self.pos_all = self._positions_all(self.pos)
-        lub_cut = self.params[3] if self.params[0] else 0.0
-        other = repulsion.RANGE * self.params[11] if self.params[9] else 0.0
+        P = self.params
+        lub_cut = P.cutoff if P.lubrication else 0.0
+        other = repulsion.RANGE * P.length if P.repulsion else 0.0
         self.pi, self.pj = pair_list(self.pos_all, self.radius_all, self.gid_all, self.n,
                                      lub_cut, other, self.scene.run.skin)
         self._match_histories(rows["hist"])
@@ -196,49 +200,52 @@ class Simulation:
     # ---------------------------------------------------------------- physics
     def solve(self, external: np.ndarray | None = None, dt: float = 0.0) -> Solution:
         """Velocities and stresses at the current positions (pos_all). `external` (n, 3):
-        optional force and torque on the owned particles (rate-independent), for checks.
-        dt > 0: the conservative pair forces (contact springs, normal and tangential of
-        non-sliding contacts, and the repulsion) are taken at the end of a step of that length
-        (backward Euler, stable for any dt: explicit ones let a jammed packing rattle at the
-        disp_max limit, see docs/physics.md); dt = 0: the forces as they are."""
+        optional force and torque on the owned particles (rate-independent, booked with the
+        contacts), for checks. Three right-hand sides are solved with one factorisation: the
+        rate-proportional one (γ̇ = 1), the contact springs and the repulsion, so that each
+        velocity part's stresslets go to its own force, as LF-DEM books them. Explicit scheme
+        (LF-DEM's): dt is ignored. Implicit scheme, dt > 0: the conservative pair forces
+        (contact springs, normal and tangential of non-sliding contacts, and the repulsion)
+        are taken at the end of a step of that length (backward Euler, docs/physics.md)."""
         t0 = time.perf_counter()
         nb = self.solver.pattern.n_blocks
         m, n_all = len(self.pi), len(self.pos_all)
         blocks = np.zeros((nb, 3, 3))
-        f_rp = np.zeros((n_all, 3))
-        f_ri = np.zeros((n_all, 3))
+        f = np.zeros((n_all, 3, 3))
+        f_rp, f_c, f_r = np.zeros((n_all, 3)), np.zeros((n_all, 3)), np.zeros((n_all, 3))
         coef = np.zeros((m, assembly.N_COEF))
         fn = np.zeros(m)
         active = np.zeros(m, dtype=np.int8)
         assembly.pair_terms(self.pos_all, self.radius_all, self.pi, self.pj, self.slots,
-                            self.params, self.xi, self.state, dt, blocks, f_rp, f_ri, coef,
-                            fn, active)
+                            self.params, self.xi, self.state, dt, blocks, f_rp, f_c, f_r,
+                            coef, fn, active)
         assembly.drag_blocks(self.radius, self.n, self.diag_slots, blocks)
         if external is not None:
-            f_ri[:self.n] += external
+            f_c[:self.n] += external
+        f[:, :, 0], f[:, :, 1], f[:, :, 2] = f_rp, f_c, f_r
         s = self.solver
         s.fill(blocks)
         grow = self.row_all[self.n:]
-        f = np.stack([f_rp, f_ri], axis=2)
         t1 = time.perf_counter()
         x = s.solve_columns(f[:self.n], grow, f[self.n:])
         t2 = time.perf_counter()
         its, res = s.iterations, s.residual
         xi, state, corr, t_limit = self.xi.copy(), self.state.copy(), None, 0.0
-        limit = (dt > 0.0 and self.params[7] > 0 and self.scene.contact is not None
+        limit = (dt > 0.0 and self.params.implicit > 0 and self.params.mu > 0
                  and self.scene.contact.coulomb_limit == "step")
         x_first = x
         for rounds in range(MAX_LIMIT_ROUNDS + 1):
-            v_rp, v_ri = self._all(x[:, :, 0]), self._all(x[:, :, 1])
-            s_rp, s_ri, eta_e, sigma_ri, rate = self._stresses(v_rp, v_ri, xi, coef, active, dt)
+            v_parts = [self._all(x[:, :, k]) for k in range(3)]
+            stress, eta_e, sigma_ri, rate = self._stresses(v_parts, xi, coef, active, dt)
             if not limit:
                 break
             if rounds == MAX_LIMIT_ROUNDS:
                 self.limit_unconverged += 1       # the last correction is used unchecked
                 break
             tw = time.perf_counter()
-            corr = friction.limit_round(self, corr, x_first, xi, active, rate * v_rp + v_ri,
-                                        rate, dt, rounds < FREE_ROUNDS)
+            v_now = rate * v_parts[0] + v_parts[1] + v_parts[2]
+            corr = friction.limit_round(self, corr, x_first, xi, active, v_now, rate, dt,
+                                        rounds < FREE_ROUNDS)
             if corr is not None and corr.changed:
                 x = corr.solution()
             t_limit += time.perf_counter() - tw
@@ -251,54 +258,68 @@ class Simulation:
         state[limited] = contact.SLIDING
         for k, c in enumerate(limited):      # the right-hand sides of the system solved
             i, j = self.pi[c], self.pj[c]
-            for col, fk in ((0, f_rp), (1, f_ri)):
+            for col, fk in ((0, f_rp), (1, f_c)):
                 fk[i] += corr.beta[k, col] * corr.q[k, :3]
                 fk[j] += corr.beta[k, col] * corr.q[k, 3:]
-        solvent = np.array([0.0, self.solvent * rate, 0.0])
         t3 = time.perf_counter()
         self.timers["assembly"] += t1 - t0
         self.timers["solve"] += t2 - t1 + t_limit      # the Coulomb corrections are solves
         self.timers["stress"] += t3 - t2 - t_limit
-        hydro = solvent + rate * s_rp[0] + s_ri[0]
-        cont = rate * s_rp[1] + s_ri[1] + s_ri[2]
-        rep = rate * s_rp[3] + s_ri[3]
-        return Solution(v=rate * v_rp + v_ri, v_rp=v_rp, v_ri=v_ri, shear_rate=rate,
-                        eta_e=eta_e, stress_hydro=hydro, stress_contact=cont,
-                        stress_repulsive=rep, stress_total=hydro + cont + rep, f_rp=f_rp,
-                        f_ri=f_ri, active=active, fn=fn, xi=xi, state=state,
-                        limited=limited)
+        hydro, cont, rep = (rate * stress[0][k] + stress[1][k] + stress[2][k] for k in range(3))
+        v_rp, v_c, v_r = v_parts
+        return Solution(v=rate * v_rp + v_c + v_r, v_rp=v_rp, v_ri=v_c + v_r,
+                        shear_rate=rate, eta_e=eta_e, stress_hydro=hydro,
+                        stress_contact=cont, stress_repulsive=rep,
+                        stress_total=hydro + cont + rep, f_rp=f_rp, f_ri=f_c + f_r,
+                        active=active, fn=fn, xi=xi, state=state, limited=limited)
 
-    def _stresses(self, v_rp, v_ri, xi, coef, active, dt):
-        """Stress sums of both velocity parts (η0γ̇0 units), η_E, σ_ri and the shear rate."""
-        s_rp = np.zeros((4, 3))
-        s_ri = np.zeros((4, 3))
+    def _stresses(self, v_parts, xi, coef, active, dt):
+        """Stresses of the three velocity parts (rate-proportional at γ̇ = 1, contact,
+        repulsion), each as (hydro, contact, repulsive) sums (η0γ̇0 units, (xx, xy, yy)),
+        booked as LF-DEM (Stress.cpp): a part's lubrication stresslets go with its force,
+        the dashpots' r ⊗ F with the contacts whatever velocity drives them; the solvent's
+        η0 γ̇ with the rate-proportional hydro part. Also η_E, σ_ri and the shear rate."""
         args = (self.pos_all, self.radius_all, self.pi, self.pj, self.params, xi, coef,
                 active, dt)
-        assembly.pair_stress(*args, v_rp, 1.0, True, False, s_rp)
-        assembly.pair_stress(*args, v_ri, 0.0, False, True, s_ri)
-        both = allsum(self.comm, np.stack([s_rp, s_ri])) * (SIX_PI / self.area)
-        s_rp, s_ri = both[0], both[1]
-        eta_e = s_rp[0, 1] + s_rp[1, 1] + s_rp[3, 1]
-        sigma_ri = s_ri.sum(axis=0)[1]
+        raw = np.zeros((3, 4, 3))
+        for k, (strain, forces) in enumerate(((True, 0), (False, 1), (False, 2))):
+            assembly.pair_stress(*args, v_parts[k], 1.0 if strain else 0.0, strain, forces,
+                                 raw[k])
+        raw = allsum(self.comm, raw) * (SIX_PI / self.area)
+        # rows of raw[k]: 0 lubrication, 1 dashpots (and implicit spring parts), 2 springs,
+        # 3 repulsion (and its implicit part)
+        stress = np.zeros((3, 3, 3))            # [part, (hydro, contact, repulsive), xx/xy/yy]
+        for k in range(3):
+            stress[k, k] += raw[k, 0]           # part k's force is group k's
+            stress[k, 1] += raw[k, 1] + raw[k, 2]
+            stress[k, 2] += raw[k, 3]
+        eta_e = stress[0].sum(axis=0)[1]
+        stress[0, 0, 1] += self.solvent
+        sigma_ri = stress[1].sum(axis=0)[1] + stress[2].sum(axis=0)[1]
         if self.scene.flow.mode == "stress":
             rate = (self.scene.flow.stress - sigma_ri) / (self.solvent + eta_e)
         else:
             rate = self.scene.flow.shear_rate
-        return s_rp, s_ri, eta_e, sigma_ri, rate
+        return stress, eta_e, sigma_ri, rate
 
     def time_step(self, sol: Solution, state: np.ndarray | None = None) -> float:
-        """dt so that the largest non-affine displacement, sliding displacement and affine
-        displacement over one radius stay below run.disp_max, and at most run.dt_max. The
-        sliding contacts are those of `state` (default: those the solve used, with the ones
-        made sliding at the Coulomb limit within the step)."""
-        state = sol.state if state is None else state
+        """dt so that the largest non-affine displacement, contact slip and affine
+        displacement over one radius stay below run.disp_max, and at most run.dt_max.
+        Explicit scheme (LF-DEM's adaptTimeStep): the slip of every contact, as the last
+        step measured it (self.slip). Implicit scheme: that of the sliding contacts of
+        `state` (default: those the solve used, with the ones made sliding at the Coulomb
+        limit within the step), at sol's velocities."""
         vmax = float(np.max(np.hypot(sol.v[:self.n, 0], sol.v[:self.n, 1]), initial=0.0))
-        vslide = assembly.max_sliding_speed(self.pos_all, self.radius_all, self.pi, self.pj,
-                                            state, sol.v, -0.5 * sol.shear_rate,
-                                            sol.shear_rate)
-        speed = allmax(self.comm, max(vmax, vslide, abs(sol.shear_rate)))
+        if self.params.implicit:
+            state = sol.state if state is None else state
+            vslip = assembly.max_sliding_speed(self.pos_all, self.radius_all, self.pi,
+                                               self.pj, state, sol.v, -0.5 * sol.shear_rate,
+                                               sol.shear_rate)
+        else:
+            vslip = self.slip
+        speed = allmax(self.comm, max(vmax, vslip, abs(sol.shear_rate)))
         # at rest (a jammed packing, all velocities falling geometrically) the rule alone
-        # would let dt, and kn dt in the matrix, grow until they overflow
+        # would let dt grow until it overflows
         return min(self.scene.run.disp_max / max(speed, 1e-300), self.scene.run.dt_max)
 
     def _move(self, pos0: np.ndarray, pos_sol: np.ndarray, sol: Solution, dt: float) -> None:
@@ -313,18 +334,12 @@ class Simulation:
 
     def step(self) -> Solution:
         """One time step; returns the solution that moved the system (what is recorded):
-        Euler, the one at the step's start; midpoint, the one at its midpoint.
-
-        The step length enters the solve (implicit tangential springs), so it is chosen from
-        the previous step's velocities and checked against the new ones: if the new velocities
-        allow less than 2/3 of it, the solve is repeated with the shorter step."""
-        dt = self.dt_next if self.dt_next is not None else self.time_step(self.solve())
-        half = 0.5 if self.scene.run.integrator == "midpoint" else 1.0
-        sol = self.solve(dt=half * dt)
-        allowed, allowed_for = self.time_step(sol), sol
-        if dt > 1.5 * allowed:
-            dt = allowed
-            sol = self.solve(dt=half * dt)
+        Euler, the one at the step's start; midpoint, the one at its midpoint."""
+        if self.params.implicit:
+            dt, sol, allowed, allowed_for = self._implicit_start()
+        else:                                # LF-DEM: the forces do not depend on dt
+            sol = self.solve()
+            dt = self.time_step(sol)
         pos0, xi0, state0 = self.pos.copy(), self.xi.copy(), self.state.copy()
         shift0, pos_all0 = self.shift, self.pos_all
         use = sol
@@ -341,17 +356,32 @@ class Simulation:
         self.strain += use.shear_rate * dt
         self.time += dt
         self.dt = dt
-        self.dt_next = allowed if use is allowed_for else self.time_step(use, self.state)
+        if self.params.implicit:
+            self.dt_next = allowed if use is allowed_for else self.time_step(use, self.state)
         self.steps += 1
         self._maybe_rebuild()
         return use
 
+    def _implicit_start(self):
+        """The implicit scheme's first solve of a step. The step length enters it (implicit
+        springs), so it is chosen from the previous step's velocities and checked against the
+        new ones: if these allow less than 2/3 of it, the solve is repeated with the shorter
+        step."""
+        dt = self.dt_next if self.dt_next is not None else self.time_step(self.solve())
+        half = 0.5 if self.scene.run.integrator == "midpoint" else 1.0
+        sol = self.solve(dt=half * dt)
+        allowed = self.time_step(sol)
+        if dt > 1.5 * allowed:
+            dt = allowed
+            sol = self.solve(dt=half * dt)
+        return dt, sol, allowed, sol
+
     def _advance(self, pos0, pos_old_all, sol: Solution, dt: float, shift0: float) -> None:
         self.shift = shift0 + sol.shear_rate * self.ly * dt
         self._move(pos0, pos_old_all[:self.n], sol, dt)
-        assembly.advance_histories(self.pos_all, self.radius_all, self.pi, self.pj,
-                                   self.params, self.xi, self.state, sol.v,
-                                   -0.5 * sol.shear_rate, sol.shear_rate, pos_old_all, dt)
+        self.slip = assembly.advance_histories(
+            self.pos_all, self.radius_all, self.pi, self.pj, self.params, self.xi, self.state,
+            sol.v, -0.5 * sol.shear_rate, sol.shear_rate, pos_old_all, dt)
 
     def _maybe_rebuild(self) -> None:
         dmax = float(np.max(np.hypot(self.disp_na[:, 0], self.disp_na[:, 1]), initial=0.0))
@@ -364,6 +394,13 @@ class Simulation:
             self.rebuild()
 
     # ---------------------------------------------------------------- views
+    def max_overlap(self) -> float:
+        """Largest overlap −h (in a) of this rank's pairs, from the geometry, whatever the
+        scene's terms (0 without overlaps)."""
+        d = self.pos_all[self.pj] - self.pos_all[self.pi]
+        h = np.hypot(d[:, 0], d[:, 1]) - self.radius_all[self.pi] - self.radius_all[self.pj]
+        return float(max(-np.min(h, initial=0.0), 0.0))
+
     def contacts(self):
         """Local contacts (h < 0) at the current positions: (gid pairs (k, 2), state (k,),
         normal spring force (k,), tangential force on the lower id along ẑ × d (k,))."""
@@ -371,10 +408,11 @@ class Simulation:
         d = self.pos_all[j] - self.pos_all[i]
         r = np.hypot(d[:, 0], d[:, 1])
         h = r - self.radius_all[i] - self.radius_all[j]
-        c = (h < 0) & (self.params[4] > 0)
+        c = (h < 0) & (self.params.contact > 0)
         d = d[c] / r[c, None]
         t = np.stack([-d[:, 1], d[:, 0]], 1)
-        kn, kt = self.params[5], self.params[6]
+        scale = 0.5 * (self.radius_all[i[c]] + self.radius_all[j[c]])   # assembly.stiffness
+        kn, kt = self.params.kn * scale, self.params.kt * scale
         ft = kt * np.sum(self.xi[c] * t, axis=1)
         keys = np.stack([self.gid_all[i[c]], self.gid_all[j[c]]], 1)
         return keys, self.state[c], -kn * h[c], ft

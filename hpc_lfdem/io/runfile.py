@@ -103,7 +103,7 @@ class RunWriter:
         sim = self.sim
         keys, state, fn, _ = sim.contacts()
         n_c, n_s = allsum(self.comm, [len(keys), int(np.sum(state == 3))])
-        ov = allmax(self.comm, float(np.max(fn, initial=0.0)) / max(sim.params[5], 1e-300))
+        ov = allmax(self.comm, sim.max_overlap())
         if self.comm.rank != 0:
             return
         st = sol.stress_total

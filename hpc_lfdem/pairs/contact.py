@@ -1,8 +1,9 @@
-"""Frictional contact between two overlapping spheres (gap h < 0): linear normal spring kn·|h|,
-normal dashpot (coefficient kn·τ, in the resistance matrix: it is rate-proportional), and a
-tangential spring kt·ξ with history ξ kept per contact, projected onto the current tangent
-line, and the Coulomb limit |kt ξ| ≤ μ kn|h| (the spring forces; the dashpot acts normally
-only). d is the unit vector from sphere 0 to sphere 1; forces are those on sphere 0.
+"""Frictional contact between two overlapping spheres (gap h < 0), as LF-DEM (Contact.cpp):
+linear normal spring kn·|h| and tangential spring kt·ξ, with kn and kt the pair's stiffnesses
+(the scene's, times (a0 + a1)/2: assembly.stiffness), the history ξ kept per contact and
+projected onto the current tangent line, and the Coulomb limit |kt ξ| ≤ μ kn|h| on the spring
+forces. The contact's dashpot is in pairs/dashpot.py. d is the unit vector from sphere 0 to
+sphere 1; forces are those on sphere 0.
 
 Contact states: 0 none, 1 frictionless (μ = 0), 2 non-sliding, 3 sliding.
 """
@@ -69,36 +70,42 @@ def implicit_spring(ai, aj, dx, dy, dyij, coeff, q, R, ge):
 
 
 @njit(cache=True)
-def update_history(a0, a1, dx, dy, h, xi, v, affine_dvx, dt, kn, kt, mu, was_sliding):
+def update_history(a0, a1, dxo, dyo, dx, dy, h, xi, v, affine_dvx, dt, kn, kt, mu,
+                   stick_on_reversal):
     """Advance the tangential history xi (2,) by the tangential relative displacement of the
-    contact points over dt, project it on the current tangent line and apply the Coulomb
-    limit. v (6,) are total velocities minus the affine ones; affine_dvx is γ̇ (y1 − y0), the
-    affine x velocity of 1 relative to 0 (ambient rotation Ω∞ = −γ̇/2 cancels between the
-    contact points only in part, so it is passed in v as total ω). Returns the state.
+    contact points over dt, taken on the old tangent line (old unit vector dxo, dyo), then
+    project it on the new one (dx, dy) and apply the Coulomb limit, as LF-DEM
+    (Contact::incrementTangentialDisplacement, calcContactSpringForce). v (6,) are total
+    velocities minus the affine ones, ω total; affine_dvx is γ̇ (y1 − y0), the affine x
+    velocity of 1 relative to 0. kn, kt: the pair's scaled stiffnesses. Returns the state
+    and the tangential relative speed.
 
-    A contact that was sliding and whose history now points the other way has stopped within
-    the step: Coulomb friction only resists slip, so the reversal came from the explicit force
-    at the limit overshooting, not from the flow. It sticks where it stopped (its old history,
-    at the limit) and the next, implicit, solve decides whether it unloads or slides on.
-    Without this, light contacts whose elastic range 2 μ kn |h| / kt is shorter than a step's
-    slip chatter from one limit to the other every step."""
+    stick_on_reversal (the implicit scheme, for a contact that was sliding): if the history
+    now points the other way, the contact stopped within the step. Coulomb friction only
+    resists slip, so the reversal came from the explicit force at the limit overshooting;
+    the contact sticks where it stopped (its old history, at the limit) and the next,
+    implicit, solve decides whether it unloads or slides on."""
     if mu == 0.0:
         xi[0] = 0.0
         xi[1] = 0.0
-        return FRICTIONLESS
+        return FRICTIONLESS, 0.0
     x0, x1 = xi[0], xi[1]
     # velocity of 1's contact point relative to 0's: V1 − V0 − (a0 ω0 + a1 ω1) ẑ × d
     w = a0 * v[2] + a1 * v[5]
-    rvx = v[3] - v[0] + affine_dvx + w * dy
-    rvy = v[4] - v[1] - w * dx
+    rvx = v[3] - v[0] + affine_dvx + w * dyo
+    rvy = v[4] - v[1] - w * dxo
+    rn = rvx * dxo + rvy * dyo
+    rvx -= rn * dxo
+    rvy -= rn * dyo
     xi[0] += rvx * dt
     xi[1] += rvy * dt
+    speed = (rvx * rvx + rvy * rvy) ** 0.5
     state = project(dx, dy, h, xi, kn, kt, mu)
-    if was_sliding and xi[0] * x0 + xi[1] * x1 < 0.0:
+    if stick_on_reversal and xi[0] * x0 + xi[1] * x1 < 0.0:
         xi[0], xi[1] = x0, x1
         project(dx, dy, h, xi, kn, kt, mu)
-        return NON_SLIDING
-    return state
+        return NON_SLIDING, speed
+    return state, speed
 
 
 @njit(cache=True)

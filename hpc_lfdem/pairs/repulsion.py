@@ -1,5 +1,7 @@
-"""Electrostatic-like repulsion F0 exp(−h/λ) along the line of centres, held at F0 when the
-spheres overlap (h < 0). It sets the force unit: F0 = 1 unless the scene says otherwise."""
+"""Electrostatic-like repulsion along the line of centres, as LF-DEM (RepulsiveForce.cpp):
+F0 · a_i a_j/(a_i + a_j) · exp(−h/λ), held at its contact value F0 a_i a_j/(a_i + a_j) when
+the spheres overlap (h < 0). F0 sets the force unit (F0 = 1 unless the scene says otherwise);
+at contact two small spheres feel F0/2."""
 from __future__ import annotations
 
 import math
@@ -15,10 +17,11 @@ RANGE = REPULSION_RANGE
 
 
 @njit(cache=True)
-def magnitude(h, f0, length):
-    """Repulsive force magnitude at surface gap h."""
-    if h <= 0.0:
-        return f0
+def magnitude(ai, aj, h, f0, length):
+    """Repulsive force magnitude at surface gap h between spheres of radii ai, aj."""
     if h >= RANGE * length:
         return 0.0
-    return f0 * math.exp(-h / length)
+    amp = f0 * ai * aj / (ai + aj)
+    if h <= 0.0:
+        return amp
+    return amp * math.exp(-h / length)
