@@ -253,6 +253,24 @@ def advance_histories(pos_new, radius, pi, pj, P, xi, state, v, omega_inf, shear
 
 
 @njit(cache=True)
+def max_sliding_speed(pos, radius, pi, pj, state, v, omega_inf, shear_rate):
+    """Largest tangential relative speed of the contact points over sliding contacts (the
+    implicit scheme's time-step rule)."""
+    out = 0.0
+    for p in range(len(pi)):
+        if state[p] != contact.SLIDING:
+            continue
+        i, j = pi[p], pj[p]
+        dx, dy, r, h = _geometry(pos, radius, i, j)
+        w = radius[i] * (v[i, 2] + omega_inf) + radius[j] * (v[j, 2] + omega_inf)
+        rvx = v[j, 0] - v[i, 0] + shear_rate * (pos[j, 1] - pos[i, 1]) + w * dy
+        rvy = v[j, 1] - v[i, 1] - w * dx
+        t = abs(-dy * rvx + dx * rvy)
+        out = max(out, t)
+    return out
+
+
+@njit(cache=True)
 def _trial(pos, radius, i, j, xi_p, v, shear_rate, dt, q):
     """The end-of-step tangential history ξ_t + u_t dt of the contact (i, j) along t = ẑ × d,
     u_t from the non-affine velocities v at shear_rate (affine part included), and h; q gets

@@ -34,7 +34,8 @@ class Solution:
     stresses in η0γ̇0 units as (xx, xy, yy)."""
     v: np.ndarray
     v_rp: np.ndarray
-    v_ri: np.ndarray
+    v_ri: np.ndarray              # rate-independent part: contact-driven plus v_rep
+    v_rep: np.ndarray             # driven by the repulsion
     shear_rate: float
     eta_e: float                  # viscosity per unit rate (xy) of the velocity-linear pair terms
     stress_hydro: np.ndarray      # solvent, lubrication stresslets (both parts)
@@ -267,7 +268,7 @@ class Simulation:
         self.timers["stress"] += t3 - t2 - t_limit
         hydro, cont, rep = (rate * stress[0][k] + stress[1][k] + stress[2][k] for k in range(3))
         v_rp, v_c, v_r = v_parts
-        return Solution(v=rate * v_rp + v_c + v_r, v_rp=v_rp, v_ri=v_c + v_r,
+        return Solution(v=rate * v_rp + v_c + v_r, v_rp=v_rp, v_ri=v_c + v_r, v_rep=v_r,
                         shear_rate=rate, eta_e=eta_e, stress_hydro=hydro,
                         stress_contact=cont, stress_repulsive=rep,
                         stress_total=hydro + cont + rep, f_rp=f_rp, f_ri=f_c + f_r,

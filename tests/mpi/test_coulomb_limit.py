@@ -14,7 +14,8 @@ from hpc_lfdem.simulation import Simulation
 def test_limited_contacts_match_one_rank():
     comm = MPI.COMM_WORLD
     sc = scene.load(None, ["particles.N=300", "particles.phi=0.78", "flow.stress=10.0",
-                           "contact.mu=0.5", 'contact.coulomb_limit="step"'])
+                           "contact.mu=0.5", 'contact.coulomb_limit="step"',
+                           'run.scheme="implicit"'])
     ref, par = Simulation(sc, MPI.COMM_SELF), Simulation(sc, comm)
     limited, straddling, rates = [0, 0], 0, []
     for _ in range(80):

@@ -1,4 +1,5 @@
-"""Stability of the contact springs at the adaptive time step.
+"""Stability of the contact springs at the adaptive time step, under the implicit scheme
+(run.scheme = "implicit", the stabilised variant; LF-DEM's explicit scheme is the default).
 
 A stuck contact relaxes its tangential spring through the rotation of the two spheres, an
 overdamped mode with time τ = ζ/k (rotational resistance over spring stiffness, here a few
@@ -15,7 +16,12 @@ resistance, like a dashpot of coefficient kn dt."""
 import numpy as np
 import pytest
 
-from conftest import make_sim, scene_text
+from conftest import make_sim as _make_sim
+from conftest import scene_text
+
+
+def make_sim(text, pos=None, radii=None, overrides=None):
+    return _make_sim(text, pos, radii, ["run.scheme=implicit"] + list(overrides or []))
 
 
 def _stuck_pair(xi0):
@@ -34,7 +40,7 @@ def test_stuck_contact_spring_relaxes_monotonically_at_large_steps():
     sim, t = _stuck_pair(1e-2)
     # rotational relaxation with drag only (the normal model adds no rotational lubrication):
     # torque kt a ξ against the rotational drag 4a³/3 of each sphere, τ ≤ (4/3)/kt
-    tau = (4.0 / 3.0) / sim.params[6]
+    tau = (4.0 / 3.0) / sim.params.kt
     values, dts = [sim.xi[0] @ t], []
     for _ in range(8):
         sim.step()
@@ -63,25 +69,22 @@ def test_explicit_spring_at_the_same_step_would_flip():
 def test_normal_spring_is_backward_euler():
     """Two equal spheres overlapping by h0 along x, no flow: the solve at step length D gives
     the relative normal velocity of backward Euler, ḣ = 2 kn (−h0) / (a + 2 (X^A + c + kn D))
-    (drag a = 1, squeeze X^A at the regularised gap δ, dashpot c = kn τ), so h0 + ḣ D =
-    h0 / (1 + λ D) with λ = 2 kn / (a + 2 (X^A + c)), to 1e-10. At D = 0.5, λD ≈ 9.6: the
+    (drag a = 1; in contact no lubrication, the dashpot's normal coefficient c = 4 kn τ
+    g1_XA(1) a = kn τ), so h0 + ḣ D = h0 / (1 + λ D) with λ = 2 kn / (a + 2 c), to 1e-10. At D = 0.5, λD ≈ 9.6: the
     explicit spring (dt = 0 in the solve) would carry h past −8 h0."""
-    from hpc_lfdem.pairs import lubrication
     text = scene_text(n=2, phi=0.002, ratio=1.0, small_share=1.0, mode="rate", rate=1e-9,
                       lubrication="normal", contact={"kn": 1e4, "mu": 1.0})
     h0 = -0.002
     sim = make_sim(text, [[20.0, 20.0], [22.0 + h0, 20.0]], [1.0, 1.0])
-    c = np.zeros(18)
-    lubrication.coefficients(1.0, 1.0, h0, False, 1e-3, c)
-    kn, dash = sim.params[5], sim.params[8]
+    kn, dash = sim.params.kn, sim.params.kn * 1e-3       # scene's τ = 1e-3
     big = 0.5
     owner = np.argsort(sim.gid)
     def hdot(dt):
         v = sim.solve(dt=dt).v[owner]
         return v[1, 0] - v[0, 0]
-    expect = 2.0 * kn * (-h0) / (1.0 + 2.0 * (c[0] + dash + kn * big))
+    expect = 2.0 * kn * (-h0) / (1.0 + 2.0 * (dash + kn * big))
     assert abs(hdot(big) - expect) <= 1e-10 * abs(expect)
-    lam = 2.0 * kn / (1.0 + 2.0 * (c[0] + dash))
+    lam = 2.0 * kn / (1.0 + 2.0 * dash)
     assert lam * big > 9.0
     assert abs((h0 + hdot(big) * big) - h0 / (1.0 + lam * big)) <= 1e-10 * abs(h0)
     assert h0 + hdot(0.0) * big > -8.0 * h0          # explicit: sign flip and growth
@@ -119,8 +122,8 @@ def test_sliding_contact_that_reverses_sticks_where_it_stopped():
 
     def run(xi0, was_sliding, slip=v):
         xi = np.array([0.0, xi0])
-        st = contact.update_history(1.0, 1.0, 1.0, 0.0, h, xi, slip, 0.0, 1.0, kn, kt, mu,
-                                    was_sliding)
+        st, _ = contact.update_history(1.0, 1.0, 1.0, 0.0, 1.0, 0.0, h, xi, slip, 0.0, 1.0,
+                                       kn, kt, mu, was_sliding)
         return st, xi
 
     st, xi = run(-lim, True)
@@ -162,8 +165,9 @@ def test_light_sliding_contacts_do_not_chatter():
 
 def test_repulsion_is_backward_euler():
     """Two equal spheres at gap h0 = λ, not touching, no flow: the solve at step length D gives
-    ḣ = 2 F / (a + 2 (X^A + F D / λ)), F = F0 exp(−h0/λ): the repulsion taken at the end of the
-    step, linearised (|dF/dh| = F/λ), to 1e-10. Explicit, a rattler held by repulsion alone
+    ḣ = 2 F / (a + 2 (X^A + F D / λ)), F = F0 a a/(a + a) exp(−h0/λ) (LF-DEM's prefactor, 1/2
+    for a = 1): the repulsion taken at the end of the step, linearised (|dF/dh| = F/λ),
+    to 1e-10. Explicit, a rattler held by repulsion alone
     relaxes at λ_r = 2 (F/λ) / (a + 2 X^A) ≈ 1.4 here and would oscillate for D > 2/λ_r."""
     from hpc_lfdem.pairs import lubrication
     text = scene_text(n=2, phi=0.002, ratio=1.0, small_share=1.0, mode="rate", rate=1e-9,
@@ -172,7 +176,7 @@ def test_repulsion_is_backward_euler():
     sim = make_sim(text, [[20.0, 20.0], [22.0 + h0, 20.0]], [1.0, 1.0])
     c = np.zeros(18)
     lubrication.coefficients(1.0, 1.0, h0, False, 1e-3, c)
-    force = np.exp(-h0 / lam)
+    force = 0.5 * np.exp(-h0 / lam)
     owner = np.argsort(sim.gid)
     v = sim.solve(dt=big).v[owner]
     expect = 2.0 * force / (1.0 + 2.0 * (c[0] + force * big / lam))

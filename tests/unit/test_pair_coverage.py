@@ -14,8 +14,8 @@ from hpc_lfdem.pairs import repulsion
 def brute_force_pairs(sim):
     """gid pairs (lower first) of owned particles within a_i + a_j + max(cutoff·(a_i+a_j)/2,
     other range) under the minimum image at the current shift."""
-    lub_cut = sim.params[3] if sim.params[0] else 0.0
-    other = repulsion.RANGE * sim.params[11] if sim.params[9] else 0.0
+    lub_cut = sim.params.cutoff if sim.params.lubrication else 0.0
+    other = repulsion.RANGE * sim.params.length if sim.params.repulsion else 0.0
     n = sim.n
     i, j = np.triu_indices(n, 1)
     d = box.displacement(sim.pos[i], sim.pos[j], sim.lx, sim.ly, sim.shift)
@@ -29,7 +29,7 @@ def test_pair_list_covers_every_interacting_pair():
     text = scene_text(n=200, phi=0.72, mode="rate", rate=1.0,
                       contact={"kn": 1e4, "mu": 1.0},
                       repulsion={"F0": 1.0, "length": 0.05},
-                      extra="[box]\naspect = 8.0\n[run]\ndisp_max = 0.01\nskin = 0.05\n")
+                      extra="[box]\naspect = 8.0\n[run]\ndisp_max = 0.02\nskin = 0.05\n")
     sim = make_sim(text)
     shifts_wrapped, missing = 0, []
     last_shift = sim.shift

@@ -123,7 +123,8 @@ def test_lone_sphere_turns_with_the_vorticity(tmp_path):
     sol = sim.solve()
     assert len(sim.pi) == 0
     assert np.all(sol.v == 0.0)
-    assert sol.stress_total[1] == pytest.approx((1 + 2.5 * sim.phi) * rate, rel=1e-14)
+    # the solvent alone, η0 γ̇: LF-DEM has no Einstein term (docs/physics.md)
+    assert sol.stress_total[1] == pytest.approx(rate, rel=1e-14)
     from hpc_lfdem.io.runfile import RunWriter
     import h5py
     w = RunWriter(str(tmp_path / "lone.h5"), sim)
@@ -137,28 +138,27 @@ def test_lone_sphere_turns_with_the_vorticity(tmp_path):
 
 
 def test_lone_spheres_under_stress_control():
-    """Stress control with no pairs: γ̇ = σ/(1 + 2.5φ) exactly."""
+    """Stress control with no pairs: γ̇ = σ/η0 exactly (no Einstein term, as LF-DEM)."""
     text = scene_text(n=2, phi=0.002, ratio=1.0, small_share=1.0, mode="stress", stress=3.0)
     sim = make_sim(text, [[3.0, 4.0], [30.0, 40.0]], [1.0, 1.0])
     sol = sim.solve()
-    assert sol.shear_rate == pytest.approx(3.0 / (1 + 2.5 * sim.phi), rel=1e-14)
+    assert sol.shear_rate == pytest.approx(3.0, rel=1e-14)
 
 
 @pytest.mark.parametrize("phi", [0.0025, 0.01])
-def test_dilute_viscosity_tends_to_one_plus_2p5_phi(phi):
-    """Random configuration, rate control: η = σ_xy/γ̇ = 1 + 2.5φ + O(φ²). The pair term
-    (lubrication between the few close pairs) is positive and O(φ²): measured
-    (η − 1 − 2.5φ)/φ² = 2–11 over φ = 0.0025–0.04 and seeds 1–3 (roughly constant, as O(φ²)
-    requires); we allow 15 φ², i.e. ≤ 6% of the Einstein term 2.5φ at φ = 0.01 and ≤ 1.5% at
-    φ = 0.0025, so (η − 1)/φ → 2.5 as φ → 0."""
+def test_dilute_viscosity_has_no_einstein_term(phi):
+    """Random configuration, rate control: η = σ_xy/γ̇ = 1 + O(φ²). LF-DEM's model has no
+    one-body stresslet (a lone sphere in a monolayer feels drag only) and, since 2016, no
+    2.5φ added by hand; the pair term (lubrication between the few close pairs) is positive
+    and O(φ²): measured (η − 1)/φ² = 2–11 over φ = 0.0025–0.04 and seeds 1–3 with the
+    earlier model, whose pair terms far from contact are the same; we allow 15 φ²."""
     text = scene_text(n=200, phi=phi, ratio=1.4, rate=1.0, contact={"kn": 1e4},
                       repulsion={"F0": 1.0, "length": 0.05})
     sim = make_sim(text)
     assert abs(sim.phi - phi) < 1e-12
     sol = sim.solve()
-    excess = sol.stress_total[1] / sol.shear_rate - (1 + 2.5 * phi)
+    excess = sol.stress_total[1] / sol.shear_rate - 1.0
     assert 0.0 < excess <= 15 * phi**2
-    assert abs((sol.stress_total[1] / sol.shear_rate - 1) / phi - 2.5) <= 15 * phi
 
 
 def test_crossing_the_gradient_boundary_gives_the_velocity_jump(tmp_path):

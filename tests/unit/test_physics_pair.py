@@ -194,15 +194,16 @@ REP = {"F0": 1.0, "length": 0.05}
 @pytest.mark.parametrize("ratio", RATIOS)
 @pytest.mark.parametrize("h", [0.02, 0.1, 0.2])
 def test_repulsion_exponential_drives_squeeze(ratio, h):
-    """Repulsion F0 exp(−h/λ) pushes the spheres apart along d; with normal lubrication the
-    separation speed is the closed-form squeeze solution."""
+    """Repulsion F0 a0 a1/(a0 + a1) exp(−h/λ) (LF-DEM's RepulsiveForce) pushes the spheres
+    apart along d; with normal lubrication the separation speed is the closed-form squeeze
+    solution."""
     text = scene_text(ratio=ratio, lubrication="normal", repulsion=REP)
     a0, a1 = 1.0, ratio
     pos, rad, d = pair_positions(text, a0, a1, h, (0.6, 0.8))
     sim = make_sim(text, pos, rad)
     d, h = actual_geometry(sim)
     sol = sim.solve()
-    F = REP["F0"] * math.exp(-h / REP["length"])
+    F = REP["F0"] * a0 * a1 / (a0 + a1) * math.exp(-h / REP["length"])
     assert sol.f_ri[0, :2] == pytest.approx(-F * d, rel=1e-13, abs=1e-300)
     assert sol.f_ri[1, :2] == pytest.approx(F * d, rel=1e-13, abs=1e-300)
     u0, u1 = squeeze_velocities(a0, a1, xa(a0, a1, h), F)
@@ -211,20 +212,23 @@ def test_repulsion_exponential_drives_squeeze(ratio, h):
 
 
 @pytest.mark.parametrize("h", [-1e-3, -0.02])
-def test_repulsion_saturates_at_F0_under_overlap(h):
+def test_repulsion_saturates_at_contact_value_under_overlap(h):
+    """Overlapping spheres: the repulsion stays at its contact value F0 a a/(a + a) = F0/2."""
     text = scene_text(ratio=1.0, lubrication=None, repulsion={"F0": 2.5, "length": 0.05})
     pos, rad, d = pair_positions(text, 1.0, 1.0, h, (1.0, 0.0))
     sim = make_sim(text, pos, rad)
     d, h = actual_geometry(sim)
     sol = sim.solve()
-    assert sol.f_ri[1, :2] == pytest.approx(2.5 * d, rel=1e-14)
+    assert sol.f_ri[1, :2] == pytest.approx(1.25 * d, rel=1e-14)
     # no lubrication, no contact: each sphere moves at F/drag
-    assert np.allclose(sol.v_ri[:2, :2], [-2.5 * d, 2.5 * d], rtol=0, atol=1e-13)
+    assert np.allclose(sol.v_ri[:2, :2], [-1.25 * d, 1.25 * d], rtol=0, atol=1e-13)
 
 
 @pytest.mark.parametrize("ratio", RATIOS)
 def test_contact_spring_normal_force_and_dashpot(ratio):
-    """Overlap |h|: spring kn|h| apart, dashpot kn·τ added to the squeeze resistance X^A."""
+    """Overlap |h|: spring kn (a0 + a1)/2 |h| apart (LF-DEM's scaled stiffness); in contact
+    no lubrication, the dashpot's normal resistance 4 kn τ a0 g1_XA(a1/a0) in its place
+    (LF-DEM's ContactDashpot: X^A with 1/ξ replaced by 4 kn τ)."""
     kn, tau = 1e4, 1e-3
     text = scene_text(ratio=ratio, lubrication="normal",
                       contact={"kn": kn, "mu": 1.0, "relaxation_time": tau})
@@ -233,11 +237,12 @@ def test_contact_spring_normal_force_and_dashpot(ratio):
     sim = make_sim(text, pos, rad)
     d, h = actual_geometry(sim)
     sol = sim.solve()
-    F = kn * abs(h)
+    F = kn * 0.5 * (a0 + a1) * abs(h)
     assert sol.f_ri[1, :2] == pytest.approx(F * d, rel=1e-12)
     assert sol.fn[0] == pytest.approx(F, rel=1e-12)
     assert sol.active[0] == 1
-    u0, u1 = squeeze_velocities(a0, a1, xa(a0, a1, h) + kn * tau, F)
+    lam = a1 / a0
+    u0, u1 = squeeze_velocities(a0, a1, 4 * kn * tau * a0 * 2 * lam**2 / (1 + lam)**3, F)
     assert np.allclose(sol.v_ri[:2, :2], [u0 * d, u1 * d], rtol=0, atol=1e-10 * abs(u0))
     keys, state, fn, ft = sim.contacts()
     assert keys.tolist() == [[0, 1]]

@@ -20,47 +20,6 @@ def dense_text(mode="stress", stress=100.0, rate=1.0, n=100, phi=0.76, contact=C
                       contact=contact, repulsion=REP)
 
 
-def independent_sigma_xy(sim, sol):
-    """σ_xy from the solution's velocities, not from the engine's stresslet sums:
-    - solvent (1 + 2.5φ) γ̇;
-    - the velocity part of the lubrication stresslets and of the dashpot dipoles through the
-      reciprocal theorem S:E = −F_E·V (F_E the strain forcing at γ̇ = 1, i.e. f_rp, summed over
-      owned and ghost rows: each pair once, ghosts carrying their owners' velocities);
-    - the bare strain part γ̇ (M:E + dashpot at the affine velocity), from the engine at V = 0;
-    - spring and repulsion force dipoles −r (d ⊗ F_j)_sym,xy recomputed here from
-      sim.contacts() and F0 exp(−h/λ) (cut at 10 λ).
-    All times 6π/A (stress unit η0γ̇0 with 6πη0 = 1). For sim.solve() with the springs as
-    they are (dt = 0); the implicit tangential spring's dipole uses the centre distance r
-    as lever while its strain forcing uses the contact points, equal only to O(overlap)."""
-    rate = sol.shear_rate
-    vel = -np.sum(sol.f_rp * sol.v)
-    strain = np.zeros((4, 3))
-    args = (sim.pos_all, sim.radius_all, sim.pi, sim.pj, sim.params, sim.xi)
-    coef = np.zeros((len(sim.pi), assembly.N_COEF))
-    blocks = np.zeros((sim.solver.pattern.n_blocks, 3, 3))
-    f1, f2 = np.zeros_like(sol.f_rp), np.zeros_like(sol.f_rp)
-    fn, act = np.zeros(len(sim.pi)), np.zeros(len(sim.pi), np.int8)
-    assembly.pair_terms(sim.pos_all, sim.radius_all, sim.pi, sim.pj, sim.slots, sim.params,
-                        sim.xi, sim.state, 0.0, blocks, f1, f2, coef, fn, act)
-    assembly.pair_stress(*args, coef, act, 0.0, np.zeros_like(sol.v), 1.0, True, False, strain)
-    bare = strain[0, 1] + strain[1, 1]
-    # force dipoles
-    r, n, t, h, _, _ = pair_kinematics(sim, sol)
-    fj = np.zeros_like(n)
-    rep = sim.scene.repulsion
-    if rep is not None:
-        fr = np.where(h <= 0, rep.F0, rep.F0 * np.exp(-np.maximum(h, 0) / rep.length))
-        fr[h >= REPULSION_RANGE * rep.length] = 0.0     # cut at 10 λ (docs/physics.md)
-        fj += fr[:, None] * n
-    if sim.scene.contact is not None:
-        c = h < 0
-        keys, state, fcn, fct = sim.contacts()
-        assert len(keys) == c.sum()
-        fj[c] += fcn[:, None] * n[c] - fct[:, None] * t[c]
-    dip = -np.sum(r * 0.5 * (n[:, 0] * fj[:, 1] + n[:, 1] * fj[:, 0]))
-    return (1 + 2.5 * sim.phi) * rate + 6 * math.pi / sim.area * (rate * bare + vel + dip)
-
-
 @pytest.mark.parametrize("stress", [10.0, 100.0])
 def test_stress_control_hits_target_every_step(stress):
     sim = make_sim(dense_text(stress=stress))
@@ -71,11 +30,12 @@ def test_stress_control_hits_target_every_step(stress):
         # wrong physics are the independent recomputations, here and in
         # test_stresses_of_a_step_match_the_forces_it_applies)
         assert sol.stress_total[1] == pytest.approx(stress, rel=1e-8)
-        assert independent_sigma_xy(sim, sol) == pytest.approx(stress, rel=1e-8)
+        parts = end_of_step_stresses(sim, sol, 0.0)     # recomputed from the velocities
+        assert sum(parts)[1] == pytest.approx(stress, rel=1e-8)
         # bookkeeping: the reported parts add up to the total
         parts = sol.stress_hydro + sol.stress_contact + sol.stress_repulsive
         assert np.allclose(parts, sol.stress_total, rtol=1e-12, atol=1e-12 * stress)
-        rec = sim.step()          # the step's own solve (implicit tangential springs)
+        rec = sim.step()
         assert rec.stress_total[1] == pytest.approx(stress, rel=1e-8)
         parts = rec.stress_hydro + rec.stress_contact + rec.stress_repulsive
         assert np.allclose(parts, rec.stress_total, rtol=1e-12, atol=1e-12 * stress)
@@ -117,7 +77,7 @@ def _check_coulomb(sim, mu):
     we allow μ kn·1e-13 L on the force, i.e. a 3e-12 uncertainty on h (it was seen at 1e-11
     relative for h ~ 1e-5)."""
     keys, state, fn, ft = sim.contacts()
-    kn = sim.params[5]
+    kn = sim.params.kn * sim.scene.particles.radius_ratio     # the largest pair stiffness
     tol = mu * kn * 1e-13 * max(sim.lx, sim.ly)
     assert np.all(fn > 0)
     assert np.all(np.abs(ft) <= mu * fn + tol)
@@ -181,13 +141,13 @@ def test_snapshot_contact_forces_follow_the_documented_convention(tmp_path):
     t = np.array([-n[1], n[0]])
     # docs/format.md: force_tangential is the tangential spring force kt ξ on i (the lower
     # id) along t = ẑ × d; force_normal is the normal spring force kn·overlap
-    f_on_i = sim.params[6] * sim.xi[0]
+    f_on_i = sim.params.kt * sim.xi[0]          # radii 1: stiffness scale (1 + 1)/2 = 1
     overlap = 2.0 - np.linalg.norm(d)
     with h5py.File(tmp_path / "c.h5") as f:
         g = f["snapshots/000000"]
         assert abs(f_on_i @ t) > 0
         assert g["force_tangential"][0] == pytest.approx(f_on_i @ t, rel=1e-12)
-        assert g["force_normal"][0] == pytest.approx(sim.params[5] * overlap, rel=1e-9)
+        assert g["force_normal"][0] == pytest.approx(sim.params.kn * overlap, rel=1e-9)
 
 
 def pair_kinematics(sim, sol):
@@ -210,33 +170,56 @@ def pair_kinematics(sim, sol):
 
 def end_of_step_stresses(sim, sol, dt, check_limit=False):
     """(hydro, contact, repulsive) stress vectors (xx, xy, yy) recomputed from the solution's
-    velocities with the forces written out here, as physics.md states them for a step of
-    length dt (springs and repulsion at the end of the step, linearised):
-    - contact: normal kn(−h − u_n dt) − kn τ u_n, tangential (non-sliding) −kt(ξ + u_t dt) on
-      j, sliding −kt ξ (already at the limit), with u_n, u_t the total relative velocities of
-      the centres and of the contact points;
-    - repulsion F0 e^(−h/λ) (1 − u_n dt/λ) for 0 < h < 10λ, F0 under overlap;
-    - lubrication stresslets of each pair from the lubrication module, plus the solvent;
+    velocity parts with the forces written out here, as docs/physics.md states them (dt > 0:
+    the implicit scheme's step of length dt, springs and repulsion at its end, linearised):
+    - contact springs, with s = (a_i + a_j)/2: normal s kn(−h − u_n dt), tangential
+      (non-sliding) −s kt(ξ + u_t dt) on j, sliding −s kt ξ (already at the limit), u_n, u_t
+      the total relative velocities of the centres and of the contact points;
+    - the contact dashpot on i, from total velocities: X u_n n + (Y^A (ΔU·t) + Y^B_00 ω_i +
+      Y^B_10 ω_j) t, X = 4 kn τ a_i g1(λ), Y = the tangential functions times log(1/δ);
+    - repulsion F0 a_i a_j/(a_i + a_j) e^(−h/λ) (1 − u_n dt/λ) for 0 < h < 10λ, its contact
+      value under overlap;
+    - lubrication stresslets of the pairs not in contact, each velocity part's booked with
+      its force (LF-DEM), plus the solvent η0 γ̇ with the hydrodynamic part;
     force dipoles −r (d ⊗ F_j)_sym, all times 6π/A."""
     from hpc_lfdem.pairs import lubrication as lub
-    kn, kt, mu, dash = sim.params[5], sim.params[6], sim.params[7], sim.params[8]
+    P = sim.params
+    mu, tau = P.mu, sim.scene.contact.relaxation_time
     rate, v = sol.shear_rate, sol.v
     rad, pi, pj = sim.radius_all, sim.pi, sim.pj
     r, n, t, h, un, ut = pair_kinematics(sim, sol)
-    fc = np.zeros_like(n)
+    s = 0.5 * (rad[pi] + rad[pj])
+    kn, kt = P.kn * s, P.kt * s
+    lam = rad[pj] / rad[pi]
     c = h < 0
-    fc[c] += ((kn * (-h[c] - un[c] * dt) - dash * un[c]))[:, None] * n[c]
+    fc = np.zeros_like(n)
+    fc[c] += (kn[c] * (-h[c] - un[c] * dt))[:, None] * n[c]
     # the solve's own contact states: implicit (stuck) ones, and explicit ones at the limit
     # (sliding, or made sliding in this step because their end-of-step spring exceeded it)
     xi_t = np.sum(sol.xi * t, axis=1)
     stuck = c & (sol.active == 2)
     slide = c & (sol.active == 1) & (mu > 0)
-    assert np.all(np.isin(np.flatnonzero(slide), np.flatnonzero(sim.state == 3))
-                  | np.isin(np.flatnonzero(slide), sol.limited))
-    fc[stuck] -= (kt * (xi_t[stuck] + ut[stuck] * dt))[:, None] * t[stuck]
-    fc[slide] -= (kt * xi_t[slide])[:, None] * t[slide]
+    if dt > 0:
+        assert np.all(np.isin(np.flatnonzero(slide), np.flatnonzero(sim.state == 3))
+                      | np.isin(np.flatnonzero(slide), sol.limited))
+    fc[stuck] -= (kt[stuck] * (xi_t[stuck] + ut[stuck] * dt))[:, None] * t[stuck]
+    fc[slide] -= (kt[slide] * xi_t[slide])[:, None] * t[slide]
+    # dashpot (force on i, so −it on j), from total velocities
+    omega = v[:, 2] - 0.5 * rate
+    vrel = v[pj, :2] - v[pi, :2]
+    vrel[:, 0] += rate * (sim.pos_all[pj, 1] - sim.pos_all[pi, 1])
+    g1 = 2 * lam**2 / (1 + lam) ** 3
+    lg = np.log(1 / sim.scene.lubrication.delta)
+    ya = rad[pi] * (4 / 15) * lam * (2 + lam + 2 * lam**2) / (1 + lam) ** 3 * lg
+    gb = lambda x: -(1 / 5) * x * (4 + x) / (1 + x) ** 2     # noqa: E731, JO's g2 of Y^B
+    b0 = (2 / 3) * rad[pi] ** 2 * gb(lam) * lg
+    b1 = (2 / 3) * rad[pj] ** 2 * gb(1 / lam) * lg
+    dash_n = 4 * P.kn * tau * rad[pi] * g1 * un
+    dash_t = ya * np.sum(vrel * t, axis=1) + b0 * omega[pi] + b1 * omega[pj]
+    fc[c] -= dash_n[c, None] * n[c] + dash_t[c, None] * t[c]
     rep = sim.scene.repulsion
-    fr = np.where(h <= 0, rep.F0, rep.F0 * np.exp(-np.maximum(h, 0) / rep.length))
+    amp = rep.F0 * rad[pi] * rad[pj] / (rad[pi] + rad[pj])
+    fr = np.where(h <= 0, amp, amp * np.exp(-np.maximum(h, 0) / rep.length))
     near = (h > 0) & (h < REPULSION_RANGE * rep.length)
     fr[near] *= 1.0 - un[near] * dt / rep.length
     fr[h >= REPULSION_RANGE * rep.length] = 0.0
@@ -247,45 +230,57 @@ def end_of_step_stresses(sim, sol, dt, check_limit=False):
                           np.sum(r * 0.5 * (n[:, 0] * f[:, 1] + n[:, 1] * f[:, 0])),
                           np.sum(r * n[:, 1] * f[:, 1])])
 
-    s_lub = np.zeros(3)
+    parts = [np.zeros(3), np.zeros(3), np.zeros(3)]
+    vels = [(rate * sol.v_rp, rate), (sol.v_ri - sol.v_rep, 0.0), (sol.v_rep, 0.0)]
     coefs = np.zeros(18)
     cut = sim.scene.lubrication.cutoff
-    for p in np.flatnonzero(2 * h / (rad[pi] + rad[pj]) < cut):
+    for p in np.flatnonzero((2 * h / (rad[pi] + rad[pj]) < cut) & ~c):
         i, j = pi[p], pj[p]
         lub.coefficients(rad[i], rad[j], h[p], True, sim.scene.lubrication.delta, coefs)
-        lub.stresslet(n[p, 0], n[p, 1], coefs, np.concatenate([v[i], v[j]]), rate, s_lub)
+        for k, (vk, rk) in enumerate(vels):
+            lub.stresslet(n[p, 0], n[p, 1], coefs, np.concatenate([vk[i], vk[j]]), rk,
+                          parts[k])
     k = 6 * math.pi / sim.area
-    hydro = k * s_lub + np.array([0.0, (1 + 2.5 * sim.phi) * rate, 0.0])
+    hydro = k * parts[0] + np.array([0.0, rate, 0.0])
     if check_limit:     # the limit holds for the forces applied in the step, not only for ξ
-        ftan = np.abs(np.sum(fc * t, axis=1))
-        assert np.all(ftan[c] <= mu * kn * (-h[c]) * (1 + 1e-9))
-    return hydro, k * dipoles(fc), k * dipoles(frep)
+        fs = fc.copy()
+        fs[c] += dash_n[c, None] * n[c] + dash_t[c, None] * t[c]
+        ftan = np.abs(np.sum(fs * t, axis=1))
+        assert np.all(ftan[c] <= mu * kn[c] * (-h[c]) * (1 + 1e-9))
+    return hydro, k * (parts[1] + dipoles(fc)), k * (parts[2] + dipoles(frep))
 
 
 STEP_LIMIT = dict(CONTACT, coulomb_limit="step")
 
 
-def dense_solves(contact, steps=80):
+def dense_solves(contact, steps=80, scheme="implicit"):
     """(sim, dt, the step's solve) over `steps` steps of a dense σ = 10 packing (N = 150,
-    φ = 0.78) after 30 steps of start-up; the step is taken after each yield."""
-    sim = make_sim(dense_text(stress=10.0, phi=0.78, n=150, contact=contact))
-    for _ in range(30):
+    φ = 0.78) after 30 steps of start-up; the step is taken after each yield. dt = 0 under
+    the explicit scheme (its solve does not depend on dt)."""
+    sim = make_sim(dense_text(stress=10.0, phi=0.78, n=150, contact=contact),
+                   overrides=[f"run.scheme={scheme}"])
+    # start-up: the explicit scheme's steps are shorter (its dt rule sees every contact's
+    # slip); 160 steps give it sliding contacts (seen from step ~100)
+    for _ in range(30 if scheme == "implicit" else 160):
         sim.step()
     for _ in range(steps):
-        dt = sim.dt_next
+        dt = sim.dt_next if scheme == "implicit" else 0.0
         yield sim, dt, sim.solve(dt=dt)
         sim.step()
 
 
-@pytest.mark.parametrize("limit", ["history", "step"])
-def test_stresses_of_a_step_match_the_forces_it_applies(limit):
-    # the implicit (end-of-step) parts of springs and repulsion enter the stresses, and so γ̇:
-    # recomputed from the forces actually applied, part by part (on the code without the
-    # implicit repulsion stress, or with the kn·dt term doubled, this fails). With
-    # contact.coulomb_limit = "step" those forces also respect the Coulomb limit.
-    with_limited = 0
-    for sim, dt, sol in dense_solves(dict(CONTACT, coulomb_limit=limit)):
-        assert (sim.state == 2).sum() > 10 and (sim.state == 3).sum() > 0
+@pytest.mark.parametrize("scheme,limit", [("explicit", "history"), ("implicit", "history"),
+                                          ("implicit", "step")])
+def test_stresses_of_a_step_match_the_forces_it_applies(scheme, limit):
+    # recomputed from the forces actually applied, part by part: the dashpot's r ⊗ F, the
+    # stresslets booked by force, and under the implicit scheme the end-of-step parts of
+    # springs and repulsion (on the code without the implicit repulsion stress, or with the
+    # kn·dt term doubled, this fails). With contact.coulomb_limit = "step" those forces also
+    # respect the Coulomb limit.
+    with_limited = with_sliding = 0
+    for sim, dt, sol in dense_solves(dict(CONTACT, coulomb_limit=limit), scheme=scheme):
+        assert (sim.state == 2).sum() > 10
+        with_sliding += (sim.state == 3).sum() > 0
         with_limited += len(sol.limited) > 0
         hydro, cont, rep = end_of_step_stresses(sim, sol, dt, check_limit=limit == "step")
         scale = 10.0
@@ -293,6 +288,7 @@ def test_stresses_of_a_step_match_the_forces_it_applies(limit):
         np.testing.assert_allclose(sol.stress_repulsive, rep, rtol=0, atol=1e-9 * scale)
         np.testing.assert_allclose(sol.stress_hydro, hydro, rtol=0, atol=1e-9 * scale)
         assert (hydro + cont + rep)[1] == pytest.approx(10.0, rel=1e-9)
+    assert with_sliding >= 10          # sliding contacts were among them
     # with "step", solves in which contacts over the Coulomb limit were made sliding were
     # among them; with "history" there are none
     assert with_limited >= 5 if limit == "step" else with_limited == 0
@@ -302,7 +298,7 @@ def test_coulomb_correction_equals_a_fresh_solve():
     # the Woodbury correction (friction.py) against a new factorisation of the changed
     # system: the same solve with the limited contacts given as sliding at the limit
     checked = 0
-    for sim, dt, sol in dense_solves(STEP_LIMIT):
+    for sim, dt, sol in dense_solves(STEP_LIMIT, scheme="implicit"):
         if len(sol.limited):
             xi0, state0 = sim.xi.copy(), sim.state.copy()
             sim.xi, sim.state = sol.xi.copy(), sim.state.copy()
@@ -328,18 +324,18 @@ def test_coulomb_step_sliding_set_is_consistent(integrator, mode):
     # may leave a few sliding against that (sim.limit_inconsistent counts them; a set fixed
     # at the first excess had about 12 % so): the count must be exact, and small.
     text = dense_text(mode=mode, stress=10.0, rate=0.02, phi=0.78, n=150, contact=STEP_LIMIT)
-    sim = make_sim(text + f'[run]\nintegrator = "{integrator}"\n')
+    sim = make_sim(text + f'[run]\nintegrator = "{integrator}"\nscheme = "implicit"\n')
     for _ in range(30):
         sim.step()
-    kn, kt, mu = sim.params[5], sim.params[6], sim.params[7]
     seen = bad = 0
     for _ in range(80):
         dt = sim.dt_next * (0.5 if integrator == "midpoint" else 1.0)
         before = sim.limit_inconsistent
         sol = sim.solve(dt=dt)
         r, n, t, h, un, ut = pair_kinematics(sim, sol)
-        trial = kt * (np.sum(sim.xi * t, axis=1) + ut * dt)
-        lim = mu * kn * (-h)
+        s = 0.5 * (sim.radius_all[sim.pi] + sim.radius_all[sim.pj])   # stiffness scale
+        trial = sim.params.kt * s * (np.sum(sim.xi * t, axis=1) + ut * dt)
+        lim = sim.params.mu * sim.params.kn * s * (-h)
         wrong = 0
         for p in sol.limited:
             s = np.sign(np.sum(sol.xi[p] * t[p]))          # direction of the applied force
