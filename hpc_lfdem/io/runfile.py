@@ -7,6 +7,7 @@ import datetime
 import os
 import subprocess
 import sys
+import time
 
 import h5py
 import numpy as np
@@ -18,7 +19,7 @@ from hpc_lfdem.parallel.reduce import allmax, allsum, gather_sorted
 TIMESERIES = ("strain", "time", "dt", "shear_rate", "viscosity", "stress_total",
               "stress_contact", "stress_repulsive", "stress_hydro", "N1", "N2", "pressure",
               "n_contacts", "n_sliding", "max_overlap", "solver_iterations", "solver_residual",
-              "imbalance")
+              "imbalance", "wall")
 
 
 def provenance(comm: MPI.Comm) -> dict[str, str | int]:
@@ -76,6 +77,7 @@ class RunWriter:
         self.sim, self.comm = sim, sim.comm
         self.rows: dict[str, list[float]] = {k: [] for k in TIMESERIES}
         self.n_snapshots = 0
+        self.t0 = time.perf_counter()
         self.f = None
         prov = provenance(self.comm)
         if self.comm.rank == 0:
@@ -115,7 +117,8 @@ class RunWriter:
                "N1": st[0] - st[2], "N2": st[2], "pressure": -0.5 * (st[0] + st[2]),
                "n_contacts": n_c, "n_sliding": n_s, "max_overlap": ov,
                "solver_iterations": sim.solver.iterations,
-               "solver_residual": sim.solver.residual, "imbalance": sim.imbalance}
+               "solver_residual": sim.solver.residual, "imbalance": sim.imbalance,
+               "wall": time.perf_counter() - self.t0}
         for k in TIMESERIES:
             self.rows[k].append(row[k])
         if len(self.rows["strain"]) >= 1024:

@@ -1,0 +1,108 @@
+"""Readers of LF-DEM's files (ryseto/LF_DEM, the layout of commit 00fa7cc and close versions),
+for side-by-side runs and the differential tests: its configuration files, and its par_, int_
+and data_ outputs (plain or gzipped).
+
+LF-DEM's monolayer lies in its x–z plane (x flow, z gradient, y = 0 the vorticity axis); ours
+in x–y. Positions and velocities map (x, z) → (x, y), and angular velocities ω_z = −ω_y(LF-DEM)
+(its x, z, y frame is left-handed as seen from ours): under shear at γ̇ its ambient ω_y is
++γ̇/2, ours −γ̇/2.
+"""
+from __future__ import annotations
+
+import gzip
+import re
+from dataclasses import dataclass, field
+
+import numpy as np
+
+_COLUMN = re.compile(r"^#\s*(\d+)(?:\s*-\s*(\d+))?\s*:\s*(.+?)\s*$")
+_META = re.compile(r"^#\s*([A-Za-z][A-Za-z _]*?)\s+:\s+(\S+)\s*$")
+
+
+@dataclass
+class Output:
+    """One LF-DEM output file: `header` ('# key value' lines before the columns), `columns`
+    (name → slice of columns), `frames` (one per snapshot: its '# key : value' lines in `meta`
+    and its rows in `data`, (rows, columns) float)."""
+    header: dict[str, str] = field(default_factory=dict)
+    columns: dict[str, slice] = field(default_factory=dict)
+    frames: list[dict] = field(default_factory=list)
+
+    def column(self, frame: int, prefix: str) -> np.ndarray:
+        """The column(s) whose name starts with `prefix` (case-insensitive) in one frame."""
+        for name, sl in self.columns.items():
+            if name.lower().startswith(prefix.lower()):
+                data = self.frames[frame]["data"]
+                return data[:, sl] if sl.stop - sl.start > 1 else data[:, sl.start]
+        raise KeyError(f"no column starting with {prefix!r}; columns: {list(self.columns)}")
+
+
+def _open(path: str):
+    return gzip.open(path, "rt") if path.endswith(".gz") else open(path)
+
+
+def read_output(path: str) -> Output:
+    """Parse a par_, int_ or data_ file. A data_ file (no snapshot headers) is one frame."""
+    out = Output()
+    rows: list[list[float]] = []
+    meta: dict[str, float] = {}
+
+    def close():
+        if rows or meta:
+            width = min(len(r) for r in rows) if rows else 0
+            data = np.array([r[:width] for r in rows], float).reshape(len(rows), width)
+            out.frames.append({"meta": dict(meta), "data": data})
+
+    with _open(path) as fh:
+        for line in fh:
+            s = line.strip()
+            if not s:
+                continue
+            if s.startswith("#"):
+                col, kv = _COLUMN.match(s), _META.match(s)
+                if col:
+                    lo = int(col.group(1)) - 1
+                    hi = int(col.group(2)) if col.group(2) else lo + 1
+                    out.columns[col.group(3)] = slice(lo, hi)
+                elif kv:
+                    if kv.group(1).strip() == "cumulated strain":   # a new snapshot
+                        close()
+                        rows, meta = [], {}
+                    try:
+                        meta[kv.group(1).strip()] = float(kv.group(2))
+                    except ValueError:
+                        pass
+                else:
+                    tok = s[1:].split(None, 1)
+                    if len(tok) == 2 and not out.columns:
+                        out.header[tok[0]] = tok[1]
+                continue
+            rows.append([float(x) for x in s.split()])
+    close()
+    return out
+
+
+def read_conf(path: str) -> tuple[np.ndarray, np.ndarray, tuple[float, float]]:
+    """An LF-DEM configuration file (header '# np1 np2 vf lx ly lz vf1 vf2 disp', then one
+    'x y z radius' line per particle): positions (N, 2) in our frame, radii (N,), box
+    (Lx, Ly) = LF-DEM's (lx, lz)."""
+    with _open(path) as fh:
+        lines = [ln.split() for ln in fh if ln.strip()]
+    try:
+        head = [float(x) for x in lines[1] if x != "#"]
+    except (IndexError, ValueError):
+        head = []
+    if not lines[0][0].startswith("#") or len(head) < 6:
+        raise ValueError(f"{path}: expected the header '# np1 np2 vf lx ly lz vf1 vf2 disp' "
+                         "and its line of values")
+    body = np.array([[float(x) for x in ln[:4]] for ln in lines[2:]])
+    return body[:, [0, 2]].copy(), body[:, 3].copy(), (head[3], head[5])
+
+
+def par_frame(par: Output, k: int):
+    """Frame k of a par_ file in our frame: positions (N, 2), radii (N,), total velocities
+    (N, 3) = (U_x, U_y, ω_z)."""
+    pos = par.column(k, "position")[:, [0, 2]]
+    vel = par.column(k, "velocity")[:, [0, 2]]
+    omega = -par.column(k, "angular velocity")[:, 1]
+    return pos, par.column(k, "radius"), np.column_stack([vel, omega])
