@@ -82,13 +82,13 @@ def pair_terms(pos, radius, pi, pj, slots, P, xi, state, dt, blocks, f_rp, f_c, 
             lubrication.strain_forcing(dx, dy, c, ge)
         coef[p, :] = c
         if P.repulsion > 0:
-            fr = repulsion.magnitude(ai, aj, h, P.f0, P.length)
+            fr = repulsion.magnitude(ai, aj, h, P.f0, P.length, P.reach)
             fn[p] += fr
             fr_[0] = -fr * dx
             fr_[1] = -fr * dy
             fr_[3] = fr * dx
             fr_[4] = fr * dy
-            if implicit and 0.0 < h < repulsion.RANGE * P.length:
+            if implicit and 0.0 < h and 2.0 * h < P.reach * (ai + aj):
                 _normal_damper(dx, dy, dyij, dt * fr / P.length, R, ge)
         for k in range(3):
             f_rp[i, k] += ge[k]
@@ -195,10 +195,10 @@ def pair_stress(pos, radius, pi, pj, P, xi, coef, active, dt, v, shear_rate, wit
             for k in range(3):
                 out[0, k] += s[k]
         if P.repulsion > 0:
-            fr = repulsion.magnitude(ai, aj, h, P.f0, P.length)
+            fr = repulsion.magnitude(ai, aj, h, P.f0, P.length, P.reach)
             if forces == 2:
                 _dipole(r, dx, dy, fr * dx, fr * dy, out, 3)
-            if implicit and 0.0 < h < repulsion.RANGE * P.length:
+            if implicit and 0.0 < h and 2.0 * h < P.reach * (ai + aj):
                 fj = -(dt * fr / P.length) * rel        # implicit part, force on j
                 _dipole(r, dx, dy, fj * dx, fj * dy, out, 3)
 
@@ -253,12 +253,22 @@ def advance_histories(pos_new, radius, pi, pj, P, xi, state, v, omega_inf, shear
 
 
 @njit(cache=True)
-def max_sliding_speed(pos, radius, pi, pj, state, v, omega_inf, shear_rate):
+def initial_contacts(pos, radius, pi, pj, P, state):
+    """Mark the overlapping pairs (h < 0) that have no state yet as contacts: non-sliding
+    (frictionless if μ = 0), with the zero history they already have."""
+    for p in range(len(pi)):
+        dx, dy, r, h = _geometry(pos, radius, pi[p], pj[p])
+        if h < 0.0 and state[p] == contact.NONE:
+            state[p] = contact.NON_SLIDING if P.mu > 0.0 else contact.FRICTIONLESS
+
+
+@njit(cache=True)
+def max_sliding_speed(pos, radius, pi, pj, state, v, omega_inf, shear_rate, every=False):
     """Largest tangential relative speed of the contact points over sliding contacts (the
-    implicit scheme's time-step rule)."""
+    implicit scheme's time-step rule), or over every contact (state > 0) if `every`."""
     out = 0.0
     for p in range(len(pi)):
-        if state[p] != contact.SLIDING:
+        if state[p] != contact.SLIDING and not (every and state[p] > 0):
             continue
         i, j = pi[p], pj[p]
         dx, dy, r, h = _geometry(pos, radius, i, j)
@@ -352,3 +362,51 @@ def slide_at_limit(pos, radius, pi, pj, P, dt, pairs, sign, xi_start, xi, active
         xi[p, 0] = sign[k] * limit / P.kt * (-dy)
         xi[p, 1] = sign[k] * limit / P.kt * dx
         active[p] = 1
+
+
+@njit(cache=True)
+def pair_forces(pos, radius, pi, pj, P, xi, coef, active, v, shear_rate, out):
+    """Forces on sphere i of every pair for the non-affine velocities v (n, 3) at
+    `shear_rate`, in the columns of LF-DEM's int file: out (m, 10) = lubrication force
+    (x, y), contact spring normal (signed, > 0 repulsive), spring tangential (x, y), dashpot
+    (x, y), repulsion (signed, > 0 repulsive), gap h, unused."""
+    R = np.zeros((6, 6))
+    ge = np.zeros(6)
+    vp = np.zeros(6)
+    f = np.zeros(6)
+    fa = np.zeros(2)
+    for p in range(len(pi)):
+        i, j = pi[p], pj[p]
+        dx, dy, r, h = _geometry(pos, radius, i, j)
+        ai, aj = radius[i], radius[j]
+        dyij = pos[j, 1] - pos[i, 1]
+        for k in range(3):
+            vp[k] = v[i, k]
+            vp[3 + k] = v[j, k]
+        for k in range(10):
+            out[p, k] = 0.0
+        out[p, 8] = h
+        if coef[p, 0] != 0.0 or active[p] >= 1:
+            R[:, :] = 0.0
+            lubrication.resistance(dx, dy, coef[p], R)
+            fx, fy = 0.0, 0.0
+            for k in range(6):
+                fx -= R[0, k] * vp[k]
+                fy -= R[1, k] * vp[k]
+            if active[p] >= 1:
+                dashpot.affine_force(dx, dy, dyij, coef[p], fa)
+                out[p, 5] = fx + shear_rate * fa[0]
+                out[p, 6] = fy + shear_rate * fa[1]
+            else:
+                ge[:] = 0.0
+                lubrication.strain_forcing(dx, dy, coef[p], ge)
+                out[p, 0] = fx + shear_rate * ge[0]
+                out[p, 1] = fy + shear_rate * ge[1]
+        if active[p] >= 1:
+            kn, kt = stiffness(ai, aj, P)
+            contact.spring_forces(ai, aj, dx, dy, h, xi[p, 0], xi[p, 1], kn, kt, f)
+            out[p, 2] = -kn * h
+            out[p, 3] = kt * xi[p, 0]
+            out[p, 4] = kt * xi[p, 1]
+        if P.repulsion > 0:
+            out[p, 7] = repulsion.magnitude(ai, aj, h, P.f0, P.length, P.reach)

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 from typing import NamedTuple
 
-from hpc_lfdem.scene import Scene
+from hpc_lfdem.scene import Scene, repulsion_reach
 
 
 class PairParams(NamedTuple):
@@ -23,6 +23,7 @@ class PairParams(NamedTuple):
     repulsion: float = 0.0     # 1: repulsion on
     f0: float = 0.0            # repulsion amplitude (times a_i a_j/(a_i + a_j))
     length: float = 0.0        # repulsion decay length λ
+    reach: float = 0.0         # reduced gap 2h/(a_i + a_j) where the repulsion is cut
     implicit: float = 0.0      # 1: the stabilised scheme (run.scheme = "implicit")
 
 
@@ -49,6 +50,6 @@ def pair_params(scene: Scene) -> PairParams:
         p.update(contact=1.0, kn=con.kn, kt=kt, mu=con.mu, dash_normal=normal,
                  dash_tangential=tang)
     if rep is not None:
-        p.update(repulsion=1.0, f0=rep.F0, length=rep.length)
+        p.update(repulsion=1.0, f0=rep.F0, length=rep.length, reach=repulsion_reach(scene))
     p["implicit"] = float(scene.run.scheme == "implicit")
     return PairParams(**p)

@@ -14,7 +14,9 @@ from dataclasses import dataclass
 from typing import Any
 
 REQUIRED = object()
-REPULSION_RANGE = 10.0     # the repulsion is cut at this many decay lengths (exp(-10) ≈ 5e-5)
+# LF-DEM's interaction range: a pair interacts while its reduced gap 2h/(a_i + a_j) is below
+# lub_max_gap (our lubrication.cutoff), 0.5 by default; the repulsion is cut there too
+DEFAULT_REACH = 0.5
 
 
 class SceneError(ValueError):
@@ -265,6 +267,13 @@ def _check_consistency(scene: Scene) -> None:
         raise SceneError(f"lubrication.cutoff = {lub.cutoff}: with model = 'tangential' it "
                          f"must be below 1 - lubrication.delta = {1.0 - lub.delta:g}, so that "
                          "log(1/(ξ+δ)) stays positive")
+    rep = scene.repulsion
+    if rep is not None and math.exp(-repulsion_reach(scene) / rep.length) > 0.01:
+        raise SceneError(f"repulsion.length = {rep.length}: the repulsion is cut at a reduced "
+                         f"gap of {repulsion_reach(scene)} (the lubrication cutoff, as "
+                         "LF-DEM's interaction range), where it would still be above 1 % of "
+                         "its contact value; use a length of at most "
+                         f"{repulsion_reach(scene) / math.log(100):.3g}")
     con = scene.contact
     if con is not None and con.coulomb_limit == "step" and scene.run.scheme != "implicit":
         raise SceneError("contact.coulomb_limit = 'step' needs run.scheme = 'implicit' (with "
@@ -279,16 +288,21 @@ def _check_consistency(scene: Scene) -> None:
                          "box.aspect")
 
 
+def repulsion_reach(scene: Scene) -> float:
+    """Reduced gap 2h/(a_i + a_j) at which the repulsion is cut: LF-DEM's interaction range,
+    the lubrication cutoff, or 0.5 without lubrication."""
+    return scene.lubrication.cutoff if scene.lubrication is not None else DEFAULT_REACH
+
+
 def interaction_range(scene: Scene) -> float:
-    """Largest centre distance at which any enabled pair term acts (lubrication cutoff, or a
-    repulsion range of 10 λ where exp(-10) ≈ 5e-5), plus the contact distance, for two large
-    particles."""
+    """Largest centre distance at which any enabled pair term acts (the lubrication cutoff,
+    and the repulsion's reach), plus the contact distance, for two large particles."""
     amax = scene.particles.radius_ratio
     gap = 0.0
     if scene.lubrication is not None:
         gap = max(gap, scene.lubrication.cutoff * amax)   # ξ = 2h/(ai+aj) < cutoff
     if scene.repulsion is not None:
-        gap = max(gap, REPULSION_RANGE * scene.repulsion.length)
+        gap = max(gap, repulsion_reach(scene) * amax)
     return 2.0 * amax + gap
 
 

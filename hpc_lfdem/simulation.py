@@ -19,7 +19,7 @@ from hpc_lfdem import assembly, box, friction
 from hpc_lfdem.linalg import Pattern, ResistanceSolver
 from hpc_lfdem.neighbors import pair_list
 from hpc_lfdem.packing import random_packing
-from hpc_lfdem.pairs import contact, repulsion
+from hpc_lfdem.pairs import contact
 from hpc_lfdem.parallel.halo import SlabDomain
 from hpc_lfdem.parallel.reduce import allmax, allsum
 from hpc_lfdem.params import pair_params
@@ -72,10 +72,11 @@ def _spatial_order(pos: np.ndarray, gid: np.ndarray, lx: float) -> np.ndarray:
 
 class Simulation:
     """One run. `comm` may be any communicator; all ranks construct it with the same scene.
-    `initial` = (positions (N, 2), radii (N,)) on rank 0 overrides the random packing."""
+    `initial` = (positions (N, 2), radii (N,)) on rank 0 overrides the random packing;
+    `shift` is its Lees–Edwards shift (the x offset of the image above)."""
 
     def __init__(self, scene: Scene, comm: MPI.Comm = MPI.COMM_WORLD,
-                 initial: tuple[np.ndarray, np.ndarray] | None = None):
+                 initial: tuple[np.ndarray, np.ndarray] | None = None, shift: float = 0.0):
         self.scene = scene
         self.comm = comm
         self.lx, self.ly = scene.box_lengths()
@@ -104,13 +105,15 @@ class Simulation:
         self.solvent = 1.0
         self.strain = 0.0
         self.time = 0.0
-        self.shift = 0.0
+        self.shift = float(shift)
         self.shear_rate = scene.flow.shear_rate if scene.flow.mode == "rate" else 0.0
         self.steps = 0
         self.dt = 0.0
         self.dt_next: float | None = None
         self.rebuilds = 0
-        self.slip = 0.0      # largest contact slip speed of the last step (explicit dt rule)
+        # largest contact slip speed of the last step (explicit dt rule); None before the
+        # first step, which takes that of the starting velocities
+        self.slip: float | None = None
         self.limit_unconverged = 0     # solves whose Coulomb correction hit MAX_LIMIT_ROUNDS
         self.limit_inconsistent = 0    # contacts left sliding against their verdict (summed
                                        # over solves): see FREE_ROUNDS
@@ -122,6 +125,13 @@ class Simulation:
         self.xi = np.zeros((0, 2))
         self.state = np.zeros(0, dtype=np.int8)
         self.rebuild()
+        # pairs overlapping at the start are contacts from the start, with no tangential
+        # stretch (LF-DEM activates them when it builds the pair): the first step loads them
+        if self.params.contact:
+            start = self.state.copy()
+            assembly.initial_contacts(self.pos_all, self.radius_all, self.pi, self.pj,
+                                      self.params, start)
+            self.state = start
 
     # ---------------------------------------------------------------- layout
     @property
@@ -155,8 +165,8 @@ class Simulation:
         self.row_all = self._all(self.row)
         self.pos_all = self._positions_all(self.pos)
         P = self.params
-        lub_cut = P.cutoff if P.lubrication else 0.0
-        other = repulsion.RANGE * P.length if P.repulsion else 0.0
+        lub_cut = max(P.cutoff if P.lubrication else 0.0, P.reach if P.repulsion else 0.0)
+        other = 0.0
         self.pi, self.pj = pair_list(self.pos_all, self.radius_all, self.gid_all, self.n,
                                      lub_cut, other, self.scene.run.skin)
         self._match_histories(rows["hist"])
@@ -316,6 +326,10 @@ class Simulation:
             vslip = assembly.max_sliding_speed(self.pos_all, self.radius_all, self.pi,
                                                self.pj, state, sol.v, -0.5 * sol.shear_rate,
                                                sol.shear_rate)
+        elif self.slip is None:
+            vslip = assembly.max_sliding_speed(self.pos_all, self.radius_all, self.pi,
+                                               self.pj, self.state, sol.v,
+                                               -0.5 * sol.shear_rate, sol.shear_rate, True)
         else:
             vslip = self.slip
         speed = allmax(self.comm, max(vmax, vslip, abs(sol.shear_rate)))
@@ -333,14 +347,18 @@ class Simulation:
         self.pos = pos0 + (v + aff) * dt
         self.pos_all = self._positions_all(self.pos)
 
-    def step(self) -> Solution:
+    def step(self, dt: float | None = None) -> Solution:
         """One time step; returns the solution that moved the system (what is recorded):
-        Euler, the one at the step's start; midpoint, the one at its midpoint."""
+        Euler, the one at the step's start; midpoint, the one at its midpoint. `dt` (explicit
+        scheme only) replaces the time-step rule, as LF-DEM shortens a step to end on an
+        output strain; the differential tests use it to follow LF-DEM's steps."""
         if self.params.implicit:
+            if dt is not None:
+                raise ValueError("step(dt=...) needs run.scheme = 'explicit'")
             dt, sol, allowed, allowed_for = self._implicit_start()
         else:                                # LF-DEM: the forces do not depend on dt
             sol = self.solve()
-            dt = self.time_step(sol)
+            dt = self.time_step(sol) if dt is None else dt
         pos0, xi0, state0 = self.pos.copy(), self.xi.copy(), self.state.copy()
         shift0, pos_all0 = self.shift, self.pos_all
         use = sol
@@ -395,6 +413,23 @@ class Simulation:
             self.rebuild()
 
     # ---------------------------------------------------------------- views
+    def pair_forces(self, sol: Solution) -> np.ndarray:
+        """Per pair of the list, the forces on its first sphere at the solution `sol` of
+        the current positions (`assembly.pair_forces`: lubrication, spring normal and
+        tangential, dashpot, repulsion, gap)."""
+        m = len(self.pi)
+        coef, fn = np.zeros((m, assembly.N_COEF)), np.zeros(m)
+        active = np.zeros(m, np.int8)
+        scratch = [np.zeros((len(self.pos_all), 3)) for _ in range(3)]
+        blocks = np.zeros((self.solver.pattern.n_blocks, 3, 3))
+        assembly.pair_terms(self.pos_all, self.radius_all, self.pi, self.pj, self.slots,
+                            self.params, self.xi, self.state, 0.0, blocks, *scratch, coef,
+                            fn, active)
+        out = np.zeros((m, 10))
+        assembly.pair_forces(self.pos_all, self.radius_all, self.pi, self.pj, self.params,
+                             sol.xi, coef, active, sol.v, sol.shear_rate, out)
+        return out
+
     def max_overlap(self) -> float:
         """Largest overlap −h (in a) of this rank's pairs, from the geometry, whatever the
         scene's terms (0 without overlaps)."""

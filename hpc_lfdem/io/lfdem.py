@@ -106,3 +106,23 @@ def par_frame(par: Output, k: int):
     vel = par.column(k, "velocity")[:, [0, 2]]
     omega = -par.column(k, "angular velocity")[:, 1]
     return pos, par.column(k, "radius"), np.column_stack([vel, omega])
+
+
+def set_histories(sim, i: np.ndarray, j: np.ndarray, xi: np.ndarray, state: np.ndarray) -> int:
+    """Give the contacts (i, j) (global ids, LF-DEM's order) of a Simulation on one rank the
+    tangential histories xi (M, 2), ours (x, y), LF-DEM's ξ of j relative to i, and the states
+    (M,). Pairs the engine lists the other way round get −ξ. Returns how many were set; a
+    contact missing from the pair list raises ValueError."""
+    gi, gj = sim.gid_all[sim.pi], sim.gid_all[sim.pj]
+    own = np.arange(len(sim.pi)) if sim.comm.size == 1 else np.flatnonzero(
+        sim.pi < sim.n)
+    where = {(int(a), int(b)): p for p, a, b in zip(own, gi[own], gj[own])}
+    for a, b, x, st in zip(i, j, xi, state):
+        p, sign = where.get((int(a), int(b))), 1.0
+        if p is None:
+            p, sign = where.get((int(b), int(a))), -1.0
+        if p is None:
+            raise ValueError(f"contact ({a}, {b}) is not in the pair list")
+        sim.xi[p] = sign * np.asarray(x)
+        sim.state[p] = st
+    return len(i)

@@ -98,7 +98,8 @@ def coefficients(a0, a1, h, tangential, delta, c):
     0 X^A (X00 = X11 = −X01 = −X10), 1 Y^A (same pattern), 2 b0 = Y^B_00 = −Y^B_01,
     3 b1 = Y^B_10 = −Y^B_11, 4 Y^C_00, 5 Y^C_01 = Y^C_10, 6 Y^C_11,
     7 X^G_00 + X^G_10 (= −(X^G_01 + X^G_11)), 8 Y^G_00 + Y^G_10 (likewise),
-    9 Y^H_00 + Y^H_10, 10 Y^H_01 + Y^H_11, 11 Σ X^M_αβ, 12 Σ Y^M_αβ; 13–17 unused (zero)."""
+    9 Y^H_00 + Y^H_10, 10 Y^H_01 + Y^H_11, 11 Σ X^M_αβ, 12 Σ Y^M_αβ, 13 Y^M_00 + Y^M_10,
+    14 Y^M_01 + Y^M_11; 15–17 unused (zero)."""
     lam = a1 / a0
     inv = 1.0 / lam
     xi = regularised_gap(a0, a1, h, delta)
@@ -122,6 +123,10 @@ def coefficients(a0, a1, h, tangential, delta, c):
         c[10] = (4.0 / 3.0) * (a0**3 * g5_yh(lam) + a1**3 * g2_yh(inv)) * lg
         c[12] = (10.0 / 9.0) * (a0**3 * g2_ym(lam) + 2.0 * a0**3 * g5_ym(lam)
                                 + a1**3 * g2_ym(inv)) * lg
+        # the rotation stresslet takes Y^M (LF-DEM's addGUStresslet), the torque from the
+        # strain Y^H (slots 9, 10); the two agree for equal spheres
+        c[13] = (10.0 / 9.0) * a0**3 * (g2_ym(lam) + g5_ym(lam)) * lg
+        c[14] = (10.0 / 9.0) * (a0**3 * g5_ym(lam) + a1**3 * g2_ym(inv)) * lg
 
 
 @njit(cache=True)
@@ -189,7 +194,7 @@ def stresslet(dx, dy, c, v, shear_rate, s):
         s[1] -= sg * (dx * vy + dy * vx - 2.0 * dx * dy * dvk)
         s[2] -= sg * (2.0 * dy * vy - 2.0 * dy * dy * dvk)
     wxx, wxy = -2.0 * dx * dy, dx * dx - dy * dy
-    om = c[9] * v[2] + c[10] * v[5]
+    om = c[13] * v[2] + c[14] * v[5]
     s[0] -= om * wxx
     s[1] -= om * wxy
     s[2] += om * wxx

@@ -91,8 +91,8 @@ def test_same_timeseries_any_rank_count(files):
     for k, a in one["ts"].items():
         b = many["ts"][k]
         assert a.shape == b.shape == (30,), k
-        if k in ("imbalance", "solver_iterations", "solver_residual"):
-            continue                       # properties of the decomposition and the solver
+        if k in ("imbalance", "solver_iterations", "solver_residual", "wall"):
+            continue                       # the decomposition, the solver, the clock
         if k in ("n_contacts", "n_sliding"):
             np.testing.assert_array_equal(a, b)
         else:

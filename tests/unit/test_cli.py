@@ -66,7 +66,7 @@ def test_same_scene_and_seed_same_file(tmp_path):
     assert len([k for k in a if k.startswith("snapshots/") and k.endswith("/position")]) >= 2
     assert len(a["timeseries/strain"]) == 20
     for k in a:
-        if k == "provenance@started":      # wall-clock time of the run
+        if k in ("provenance@started", "timeseries/wall"):      # wall-clock times
             continue
         va, vb = np.asarray(a[k]), np.asarray(b[k])
         assert va.shape == vb.shape, k

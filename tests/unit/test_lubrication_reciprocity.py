@@ -22,14 +22,42 @@ def _pair(a0, a1, h, tangential, theta):
 def test_stresslet_of_velocities_is_adjoint_of_strain_forcing(a0, a1, tangential):
     """Reciprocal theorem: the stresslet −G·V contracted with E (E:S = S_xy for simple
     shear at γ̇ = 1) equals −GE·V for every V, i.e. the stresslet and the strain forcing are
-    the two off-diagonal blocks of one symmetric grand resistance matrix."""
+    the two off-diagonal blocks of one symmetric grand resistance matrix. It holds for every
+    V of equal spheres and for translations of unequal ones; for their rotations LF-DEM (and
+    so the engine) takes the stresslet from Y^M where the torque from the strain has Y^H
+    (docs/physics.md): the defect is then exactly the Y^M − Y^H difference of the rotation
+    coefficients, written out here from Jeffrey's g-functions."""
     rng = np.random.default_rng(7)
     for _ in range(20):
         dx, dy, c, ge = _pair(a0, a1, rng.random() * 0.4, tangential, rng.random() * 6.3)
         v = rng.normal(size=6)
         s = np.zeros(3)
         lub.stresslet(dx, dy, c, v, 0.0, s)
-        assert s[1] == pytest.approx(-ge @ v, rel=1e-12, abs=1e-12)
+        defect = 0.0
+        if tangential:
+            # rotation coefficients Y^M (slots 13, 14) against Y^H (slots 9, 10), each the
+            # stresslet's factor of (d_x² − d_y²) ω_α
+            defect = -((c[13] - c[9]) * v[2] + (c[14] - c[10]) * v[5]) * (dx * dx - dy * dy)
+            if a0 == a1:
+                assert c[13] == pytest.approx(c[9], rel=1e-12)
+                assert c[14] == pytest.approx(c[10], rel=1e-12)
+            else:
+                assert abs(c[13] - c[9]) > 0.1 * abs(c[9])     # the difference is real
+        assert s[1] == pytest.approx(-ge @ v + defect, rel=1e-12, abs=1e-12)
+
+
+def test_rotation_stresslet_takes_y_m():
+    """LF-DEM's rotation stresslet coefficients for radii 1 and 1.4, per log(1/ξe):
+    ω0: (10/9) a0³ (g2_YM(λ) + g5_YM(λ)) = 0.26445, ω1: (10/9) (a0³ g5_YM(λ) + a1³
+    g2_YM(1/λ)) = 0.30489 (worked by hand from Jeffrey 1992's g-functions; the review of
+    LF-DEM's Lubrication.cpp quotes 0.264 / 0.305), where Y^H gives 0.210 / 0.359."""
+    h = 0.05
+    dx, dy, c, ge = _pair(1.0, 1.4, h, True, 0.3)
+    lg = np.log(1.0 / (2 * h / 2.4 + 1e-3))
+    assert c[13] / lg == pytest.approx(0.26445, abs=1e-5)
+    assert c[14] / lg == pytest.approx(0.30489, abs=1e-5)
+    assert c[9] / lg == pytest.approx(0.210, abs=1e-3)
+    assert c[10] / lg == pytest.approx(0.359, abs=1e-3)
 
 
 @pytest.mark.parametrize("a0,a1", PAIRS)

@@ -8,14 +8,14 @@ import numpy as np
 
 from conftest import make_sim, scene_text
 from hpc_lfdem import box
-from hpc_lfdem.pairs import repulsion
 
 
 def brute_force_pairs(sim):
     """gid pairs (lower first) of owned particles within a_i + a_j + max(cutoff·(a_i+a_j)/2,
     other range) under the minimum image at the current shift."""
-    lub_cut = sim.params.cutoff if sim.params.lubrication else 0.0
-    other = repulsion.RANGE * sim.params.length if sim.params.repulsion else 0.0
+    P = sim.params
+    lub_cut = max(P.cutoff if P.lubrication else 0.0, P.reach if P.repulsion else 0.0)
+    other = 0.0
     n = sim.n
     i, j = np.triu_indices(n, 1)
     d = box.displacement(sim.pos[i], sim.pos[j], sim.lx, sim.ly, sim.shift)

@@ -9,7 +9,6 @@ import pytest
 
 from conftest import make_sim, scene_text
 from hpc_lfdem import assembly
-from hpc_lfdem.scene import REPULSION_RANGE
 
 CONTACT = {"kn": 1e4, "mu": 1.0, "relaxation_time": 1e-3}
 REP = {"F0": 1.0, "length": 0.05}
@@ -113,7 +112,7 @@ def test_contact_force_direction_and_tangential_sign():
     text = scene_text(n=2, phi=0.01, ratio=1.0, small_share=1.0, mode="rate", rate=1.0,
                       lubrication=None, contact={"kn": 10.0, "mu": 1.0})
     sim = make_sim(text, [[5.0, 5.0], [5.0, 6.99]], [1.0, 1.0])
-    sim.step()                  # the contact forms (no history yet: ξ = 0)
+    # overlapping at the start: a contact from the start, with no history yet (as LF-DEM)
     assert sim.state[0] == 2 and np.all(sim.xi[0] == 0.0)
     sim.step()
     keys, state, fn, ft = sim.contacts()
@@ -177,8 +176,8 @@ def end_of_step_stresses(sim, sol, dt, check_limit=False):
       the total relative velocities of the centres and of the contact points;
     - the contact dashpot on i, from total velocities: X u_n n + (Y^A (ΔU·t) + Y^B_00 ω_i +
       Y^B_10 ω_j) t, X = 4 kn τ a_i g1(λ), Y = the tangential functions times log(1/δ);
-    - repulsion F0 a_i a_j/(a_i + a_j) e^(−h/λ) (1 − u_n dt/λ) for 0 < h < 10λ, its contact
-      value under overlap;
+    - repulsion F0 a_i a_j/(a_i + a_j) e^(−h/λ) (1 − u_n dt/λ) for 0 < 2h/(a_i + a_j) < 0.5
+      (LF-DEM's interaction range, the lubrication cutoff), its contact value under overlap;
     - lubrication stresslets of the pairs not in contact, each velocity part's booked with
       its force (LF-DEM), plus the solvent η0 γ̇ with the hydrodynamic part;
     force dipoles −r (d ⊗ F_j)_sym, all times 6π/A."""
@@ -220,9 +219,10 @@ def end_of_step_stresses(sim, sol, dt, check_limit=False):
     rep = sim.scene.repulsion
     amp = rep.F0 * rad[pi] * rad[pj] / (rad[pi] + rad[pj])
     fr = np.where(h <= 0, amp, amp * np.exp(-np.maximum(h, 0) / rep.length))
-    near = (h > 0) & (h < REPULSION_RANGE * rep.length)
+    cut = 2 * h >= 0.5 * (rad[pi] + rad[pj])      # reach: the lubrication cutoff 0.5
+    near = (h > 0) & ~cut
     fr[near] *= 1.0 - un[near] * dt / rep.length
-    fr[h >= REPULSION_RANGE * rep.length] = 0.0
+    fr[cut] = 0.0
     frep = fr[:, None] * n
 
     def dipoles(f):
@@ -246,7 +246,9 @@ def end_of_step_stresses(sim, sol, dt, check_limit=False):
         fs = fc.copy()
         fs[c] += dash_n[c, None] * n[c] + dash_t[c, None] * t[c]
         ftan = np.abs(np.sum(fs * t, axis=1))
-        assert np.all(ftan[c] <= mu * kn[c] * (-h[c]) * (1 + 1e-9))
+        # h is a difference of coordinates ~30: round-off 1e-13 L on it (see _check_coulomb)
+        tol = mu * kn[c] * 1e-13 * max(sim.lx, sim.ly)
+        assert np.all(ftan[c] <= mu * kn[c] * (-h[c]) * (1 + 1e-9) + tol)
     return hydro, k * (parts[1] + dipoles(fc)), k * (parts[2] + dipoles(frep))
 
 
