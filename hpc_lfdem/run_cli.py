@@ -44,6 +44,9 @@ def main(args: argparse.Namespace) -> int:
         if comm.rank == 0:
             print(f"hpc-lfdem run: error: {exc}", file=sys.stderr)
         return 2
+    if comm.rank == 0:
+        for w in scene_mod.warnings(sc):
+            print(f"hpc-lfdem run: warning: {w}", file=sys.stderr)
     name = os.path.splitext(os.path.basename(args.scene))[0] if args.scene else "default"
     out = args.output or os.path.join("runs", f"{name}.h5")
     if comm.rank == 0 and os.path.exists(out) and not args.overwrite:

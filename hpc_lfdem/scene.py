@@ -288,6 +288,20 @@ def _check_consistency(scene: Scene) -> None:
                          "box.aspect")
 
 
+def warnings(scene: Scene) -> list[str]:
+    """What a scene leaves out that a user may not mean to: no pair term at all, or nothing
+    that stops particles from passing through one another."""
+    out = []
+    if scene.lubrication is None and scene.contact is None and scene.repulsion is None:
+        out.append("the scene has no [lubrication], [contact] or [repulsion] block: the "
+                   "particles do not interact and move with the flow")
+    elif scene.contact is None:
+        out.append("the scene has no [contact] block: only the regularised lubrication and the "
+                   "repulsion (finite at overlap) keep particles apart, so they can overlap "
+                   "without limit (the run file's max_overlap shows how far)")
+    return out
+
+
 def repulsion_reach(scene: Scene) -> float:
     """Reduced gap 2h/(a_i + a_j) at which the repulsion is cut: LF-DEM's interaction range,
     the lubrication cutoff, or 0.5 without lubrication."""
