@@ -73,11 +73,12 @@ class ResistanceSolver:
     def set_pattern(self, n_owned: int, pattern: Pattern) -> None:
         """New matrix for n_owned local block rows and the given block pattern."""
         if self.A is not None:
-            # PETSc cannot resize a KSP's operators in place; KSPReset is collective, so all
-            # ranks reset when any rank's row count changed (a rank-local reset deadlocks).
-            resized = self.A.getLocalSize()[0] != 3 * n_owned
-            if self.comm.allreduce(resized, op=MPI.LOR):
-                self.ksp.reset()
+            # PETSc cannot resize a KSP's operators in place, and a factorisation made after
+            # earlier patterns differs in round-off from a fresh one (the MUMPS instance keeps
+            # state), which would make a run resumed from a checkpoint differ from the
+            # uninterrupted one; so the KSP is reset at every new pattern, on all ranks
+            # (KSPReset is collective). Cost: below 1 % of a step (docs/format.md).
+            self.ksp.reset()
             self.A.destroy()
         A = PETSc.Mat().create(comm=self.comm)
         A.setSizes(((3 * n_owned, None), (3 * n_owned, None)), bsize=3)

@@ -71,10 +71,13 @@ def _spatial_order(pos: np.ndarray, gid: np.ndarray, lx: float) -> np.ndarray:
 
 class Simulation:
     """One run. `comm` may be any communicator; all ranks construct it with the same scene.
-    `initial` = (positions (N, 2), radii (N,)) on rank 0 overrides the random packing."""
+    `initial` = (positions (N, 2), radii (N,)) on rank 0 overrides the random packing.
+    `restore`: a state from `checkpoint_state` (every rank, see io/checkpoint.py) to continue
+    from instead of building the layout of `initial`."""
 
     def __init__(self, scene: Scene, comm: MPI.Comm = MPI.COMM_WORLD,
-                 initial: tuple[np.ndarray, np.ndarray] | None = None):
+                 initial: tuple[np.ndarray, np.ndarray] | None = None,
+                 restore: dict | None = None):
         self.scene = scene
         self.comm = comm
         self.lx, self.ly = scene.box_lengths()
@@ -117,15 +120,19 @@ class Simulation:
         self.pj = np.zeros(0, dtype=np.int64)
         self.xi = np.zeros((0, 2))
         self.state = np.zeros(0, dtype=np.int8)
-        self.rebuild()
+        if restore is not None:
+            self.restore_state(restore)
+        else:
+            self.rebuild()
 
     # ---------------------------------------------------------------- layout
     @property
     def n(self) -> int:
         return len(self.pos)
 
-    def rebuild(self) -> None:
-        """Wrap, migrate, rebalance, rebuild ghosts, pair list and matrix pattern."""
+    def rebuild(self, rebalance: bool = True) -> None:
+        """Wrap, migrate, rebalance (unless told not to: a restore keeps the saved slab cuts),
+        rebuild ghosts, pair list and matrix pattern."""
         t0 = time.perf_counter()
         self.shift %= self.lx
         self.pos, _ = box.wrap(self.pos, self.lx, self.ly, self.shift)
@@ -134,7 +141,8 @@ class Simulation:
         hist = {"key": np.stack([self.gid_all[self.pi[keep]], self.gid_all[self.pj[keep]]], 1)
                 if len(self.pi) else np.zeros((0, 2), np.int64),
                 "xi": self.xi[keep], "state": self.state[keep]}
-        self.domain.rebalance(self.pos[:, 1])
+        if rebalance:
+            self.domain.rebalance(self.pos[:, 1])
         arrays, rows = self.domain.migrate(
             self.pos[:, 1], {"gid": self.gid, "pos": self.pos, "radius": self.radius,
                              "vel": self.vel}, {"hist": (hist_owner, hist)})
@@ -165,6 +173,7 @@ class Simulation:
         self.solver.set_pattern(self.n, pattern)
         self.disp_na = np.zeros((self.n, 2))
         self.build_strain = self.strain
+        self.pos_build, self.shift_build = self.pos.copy(), self.shift   # what set the layout
         self.rebuilds += 1
         self.timers["neighbours"] += time.perf_counter() - t0
 
@@ -362,6 +371,79 @@ class Simulation:
         drift = abs(self.strain - self.build_strain) * self.reach
         if 2.0 * dmax + drift > self.scene.run.skin:
             self.rebuild()
+
+    # ---------------------------------------------------------------- checkpoints
+    # Everything a step reads that is not rebuilt from the scene. The layout (slab cuts,
+    # particle order, ghosts, pair list, matrix pattern) is a function of the positions and
+    # the shift at the last rebuild and of the cuts, so a checkpoint stores those and a
+    # restore rebuilds from them: the same pair list in the same order, hence the same sums.
+    # A new per-particle or per-pair array that the integrator carries across steps must be
+    # added to these lists (and to checkpoint_state/restore_state if it is not an attribute).
+    CHECKPOINT_SCALARS = ("strain", "time", "shift", "shift_build", "build_strain", "steps",
+                          "dt", "rebuilds", "limit_unconverged", "limit_inconsistent")
+    CHECKPOINT_PARTICLES = ("pos", "pos_build", "radius", "vel", "disp_na")   # by gid
+    CHECKPOINT_PAIRS = ("xi", "state")                                         # by gid pair
+
+    def checkpoint_state(self) -> dict:
+        """This rank's part of the state at a step boundary: {'scalars': {name: float},
+        'cuts': slab cuts (P + 1,), 'gid': (n,), 'particles': {name: (n, ...)},
+        'pair_key': (m, 2) global ids (i < j), 'pairs': {name: (m, ...)}}. Lengths in a,
+        times in 1/γ̇0; dt_next is NaN before the first step."""
+        sc = {k: getattr(self, k) for k in self.CHECKPOINT_SCALARS}
+        sc["dt_next"] = np.nan if self.dt_next is None else self.dt_next
+        sc["multi_rhs"] = float(self.solver.multi_rhs)
+        key = (np.stack([self.gid_all[self.pi], self.gid_all[self.pj]], 1)
+               if len(self.pi) else np.zeros((0, 2), np.int64))
+        return {"scalars": sc, "cuts": self.domain.cuts.copy(), "gid": self.gid.copy(),
+                "particles": {k: getattr(self, k).copy() for k in self.CHECKPOINT_PARTICLES},
+                "pair_key": key,
+                "pairs": {k: getattr(self, k).copy() for k in self.CHECKPOINT_PAIRS}}
+
+    def restore_state(self, st: dict) -> None:
+        """Continue from a whole-system state (every rank holds all of it, rows sorted by gid
+        and by gid pair: io/checkpoint.read). With the saved rank count the layout is rebuilt
+        from the saved cuts and build positions, so the run continues bit for bit; with
+        another rank count the cuts are rebalanced, the pair list is the same, and the sums
+        differ in round-off only."""
+        sc, parts = st["scalars"], st["particles"]
+        same = len(st["cuts"]) == self.comm.size + 1
+        if self.comm.rank == 0:
+            gid = np.asarray(st["gid"], np.int64)
+            self.gid, self.pos = gid.copy(), np.array(parts["pos_build"], np.float64)
+            self.radius = np.array(parts["radius"], np.float64)
+            self.vel = np.array(parts["vel"], np.float64)
+        else:
+            self.gid, self.pos = np.zeros(0, np.int64), np.zeros((0, 2))
+            self.radius, self.vel = np.zeros(0), np.zeros((0, 3))
+        self.pi = self.pj = np.zeros(0, np.int64)
+        self.xi, self.state = np.zeros((0, 2)), np.zeros(0, np.int8)
+        self.shift = float(sc["shift_build"])
+        if same:
+            self.domain.cuts = np.array(st["cuts"], np.float64)
+        self.rebuild(rebalance=not same)
+        at = np.searchsorted(st["gid"], self.gid)       # rows of this rank's particles
+        for k in self.CHECKPOINT_PARTICLES:
+            setattr(self, k, np.array(parts[k][at]))
+        for k in self.CHECKPOINT_SCALARS:
+            setattr(self, k, type(getattr(self, k))(sc[k]))
+        self.dt_next = None if np.isnan(sc["dt_next"]) else float(sc["dt_next"])
+        self.solver.multi_rhs = bool(sc.get("multi_rhs", 1.0))
+        self.pos_all = self._positions_all(self.pos)
+        # histories by gid pair; a pair the saved list has and this one lacks must be empty
+        nt = self.n_total
+        keys = st["pair_key"]
+        saved = keys[:, 0] * nt + keys[:, 1]
+        mine = self.gid_all[self.pi] * nt + self.gid_all[self.pj]
+        j = np.clip(np.searchsorted(saved, mine), 0, max(len(saved) - 1, 0))
+        found = (saved[j] == mine) if len(saved) else np.zeros(len(mine), bool)
+        for k in self.CHECKPOINT_PAIRS:
+            cur = getattr(self, k)
+            cur[found] = st["pairs"][k][j[found]]
+        saved_contacts = int(np.sum(st["pairs"]["state"] > 0))
+        kept = self.comm.allreduce(int(np.sum(self.state > 0)))
+        if kept != saved_contacts:
+            raise RuntimeError(f"restore: {saved_contacts - kept} contact histories of the "
+                               "checkpoint found no pair in the rebuilt list")
 
     # ---------------------------------------------------------------- views
     def contacts(self):
