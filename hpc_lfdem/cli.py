@@ -3,11 +3,15 @@
 from __future__ import annotations
 
 import argparse
+import os
 import sys
+import traceback
+
+EXIT_HARD = False     # set after a failed write: leave through os._exit, flushing no HDF5 file
 
 
 def build_parser() -> argparse.ArgumentParser:
-    from hpc_lfdem import run_cli
+    from hpc_lfdem import run_cli, status_cli
     from hpc_lfdem.rigidity import cli as rigidity_cli
 
     parser = argparse.ArgumentParser(
@@ -18,13 +22,48 @@ def build_parser() -> argparse.ArgumentParser:
     sub.required = True
     run_cli.add_parser(sub)
     rigidity_cli.add_parser(sub)
+    status_cli.add_parser(sub)
     return parser
 
 
+def abort_on_exception(exc_type, exc, tb) -> None:
+    """sys.excepthook: print the exception, then abort every rank of the job (a rank that
+    raised while the others wait in a collective would otherwise hang the job). Does the
+    work of `python -m mpi4py` for a run started without it."""
+    traceback.print_exception(exc_type, exc, tb)
+    sys.stderr.flush()
+    try:
+        from mpi4py import MPI
+        if MPI.Is_initialized() and not MPI.Is_finalized() and MPI.COMM_WORLD.size > 1:
+            rank = MPI.COMM_WORLD.rank
+            print(f"hpc-lfdem: rank {rank}: unexpected {exc_type.__name__}; aborting all "
+                  "ranks", file=sys.stderr, flush=True)
+            MPI.COMM_WORLD.Abort(1)
+    except Exception:      # noqa: BLE001 - the hook must not raise
+        pass
+
+
 def main(argv: list[str] | None = None) -> int:
+    sys.excepthook = abort_on_exception
     args = build_parser().parse_args(argv)
     return int(args.func(args) or 0)
 
 
+def entry() -> None:
+    """Console entry point: main(), then exit with its code (os._exit after a failed write)."""
+    code = main()
+    if EXIT_HARD:
+        sys.stdout.flush()
+        sys.stderr.flush()
+        try:
+            from mpi4py import MPI
+            if MPI.Is_initialized() and not MPI.Is_finalized():
+                MPI.COMM_WORLD.Barrier()
+                MPI.Finalize()
+        finally:
+            os._exit(code)
+    sys.exit(code)
+
+
 if __name__ == "__main__":
-    sys.exit(main())
+    entry()

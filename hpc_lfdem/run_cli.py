@@ -1,26 +1,39 @@
-"""`hpc-lfdem run`: one simulation from a scene file (or the built-in default)."""
+"""`hpc-lfdem run`: one simulation from a scene file (or the built-in default), or the
+continuation of one (`--resume RUN.h5`). Exit codes: run_control.py."""
 from __future__ import annotations
 
 import argparse
 import os
 import signal
 import sys
-import time
 
 from mpi4py import MPI
 
+from hpc_lfdem import run_control
 from hpc_lfdem import scene as scene_mod
+from hpc_lfdem.preflight import InputError
+
+# Keys a resume may change: they steer the run loop and the output, not the physics.
+RESUME_SAFE = {"run.strain", "run.max_steps", "run.snapshot_every", "run.timeseries_every",
+               "run.progress_every", "run.checkpoint_strain", "run.checkpoint_seconds",
+               "particles.init_file"}
 
 
 def add_parser(sub) -> None:
     p = sub.add_parser("run", help="run a simulation (built-in default scene without SCENE)",
                        description="Run a stress- or rate-controlled LF-DEM simulation. "
-                                   "Launch under mpirun/srun for several ranks.")
-    p.add_argument("scene", nargs="?", help="scene file (TOML); default: built-in scene")
+                                   "Launch under mpirun/srun for several ranks. Exit codes: "
+                                   "0 done, 2 bad input, 74 write failure, 75 stopped by a "
+                                   "signal (continue with --resume).")
+    p.add_argument("scene", nargs="?", help="scene file (TOML); default: built-in scene, or "
+                   "with --resume the scene stored in the run's checkpoint")
     p.add_argument("-o", "--output", help="run file (HDF5); default runs/<scene name>.h5")
     p.add_argument("--set", action="append", default=[], metavar="BLOCK.KEY=VALUE",
                    help="override a scene key (repeatable), validated like the file")
     p.add_argument("--overwrite", action="store_true", help="replace an existing run file")
+    p.add_argument("--resume", metavar="RUN.h5", help="continue this run in the same file "
+                   "from its last checkpoint (RUN.h5.ckpt, else RUN.h5.ckpt.prev); --set may "
+                   "change only " + ", ".join(sorted(RESUME_SAFE)))
     p.add_argument("--quiet", action="store_true", help="no progress lines")
     p.set_defaults(func=main)
 
@@ -29,93 +42,170 @@ def load_scene(path: str | None, overrides: list[str]) -> scene_mod.Scene:
     text = None
     if path is not None:
         try:
-            with open(path, encoding="utf-8") as fh:
-                text = fh.read()
+            with open(path, "rb") as fh:
+                raw = fh.read()
         except OSError as exc:
             raise scene_mod.SceneError(f"cannot read scene file {path}: {exc.strerror}") from None
+        try:
+            text = raw.decode("utf-8")
+        except UnicodeDecodeError as exc:
+            raise scene_mod.SceneError(f"scene file {path} is not UTF-8 text (byte "
+                                       f"0x{raw[exc.start]:02x} at offset {exc.start}); save "
+                                       "it as UTF-8") from None
     return scene_mod.load(text, overrides)
 
 
-def main(args: argparse.Namespace) -> int:
-    comm = MPI.COMM_WORLD
-    try:                                    # validated on every rank, before any work
-        sc = load_scene(args.scene, args.set)
-    except scene_mod.SceneError as exc:
-        if comm.rank == 0:
-            print(f"hpc-lfdem run: error: {exc}", file=sys.stderr)
-        return 2
+def _prepare_new(args, comm):
+    """Rank 0's checks for a new run: (scene, output, initial, shift). Raises InputError or
+    SceneError."""
+    from hpc_lfdem import preflight
+    sc = load_scene(args.scene, args.set)
     name = os.path.splitext(os.path.basename(args.scene))[0] if args.scene else "default"
     out = args.output or os.path.join("runs", f"{name}.h5")
-    if comm.rank == 0 and os.path.exists(out) and not args.overwrite:
-        bad = f"hpc-lfdem run: error: {out} exists; choose another -o or pass --overwrite"
-    else:
-        bad = None
-    initial = None
-    if comm.rank == 0 and bad is None and sc.particles.init_file:
-        from hpc_lfdem.io.runfile import read_initial
+    preflight.check_output(out, overwrite=args.overwrite)
+    preflight.check_ranks(sc, comm.size)
+    preflight.check_solver(sc.solver.options)
+    initial, shift = None, 0.0
+    if sc.particles.init_file:
+        from hpc_lfdem.io.runfile import read_initial, read_shift
         lx, ly = sc.box_lengths()
         try:
             initial = read_initial(sc.particles.init_file, sc.particles.N, sc.particles.phi,
                                    lx, ly)
+            shift = read_shift(sc.particles.init_file)
         except ValueError as exc:
+            raise InputError(str(exc)) from None
+        preflight.check_configuration(f"particles.init_file = {sc.particles.init_file!r}",
+                                      *initial, lx, ly, shift)
+        from hpc_lfdem.box import wrap
+        initial = (wrap(initial[0], lx, ly, shift)[0], initial[1])
+    return sc, out, initial, shift
+
+
+def _prepare_resume(args, comm):
+    """Rank 0's checks for --resume: (scene, run path, checkpoint). Raises InputError."""
+    from hpc_lfdem import preflight
+    from hpc_lfdem.io import checkpoint
+    path = args.resume
+    if args.output and os.path.abspath(args.output) != os.path.abspath(path):
+        raise InputError(f"--resume {path} continues in that file; -o {args.output} differs "
+                         "(leave -o out)")
+    preflight.check_output(path, must_exist=True)
+    try:
+        used, ck = checkpoint.latest(path)
+    except checkpoint.CheckpointError as exc:
+        raise InputError(f"--resume {path}: {exc}; start it again with --overwrite") from None
+    if args.scene:
+        sc = load_scene(args.scene, args.set)
+    else:
+        sc = scene_mod.load(ck["scene_text"], args.set)
+    new = sc.flat()
+    old = ck["scene"]
+    changed = sorted(k for k in set(new) | set(old)
+                     if k not in RESUME_SAFE and _differs(new.get(k), old.get(k)))
+    if changed:
+        k = changed[0]
+        raise InputError(f"--resume {path}: the scene differs from the checkpoint's in {k} "
+                         f"({old.get(k, 'absent')!r} -> {new.get(k, 'absent')!r}"
+                         + (f", and {len(changed) - 1} more" if len(changed) > 1 else "")
+                         + "); a resume may change only " + ", ".join(sorted(RESUME_SAFE)))
+    preflight.check_ranks(sc, comm.size)
+    preflight.check_solver(sc.solver.options)
+    ck["path"] = used
+    return sc, path, ck
+
+
+def _differs(a, b) -> bool:
+    if isinstance(a, float) or isinstance(b, float):
+        try:
+            return float(a) != float(b)
+        except (TypeError, ValueError):
+            return True
+    return a != b
+
+
+def main(args: argparse.Namespace) -> int:
+    comm = MPI.COMM_WORLD
+    bad, prepared = None, None
+    if comm.rank == 0:                       # checked before any work, the verdict shared
+        try:
+            prepared = (_prepare_resume if args.resume else _prepare_new)(args, comm)
+        except (scene_mod.SceneError, InputError) as exc:
             bad = f"hpc-lfdem run: error: {exc}"
     bad = comm.bcast(bad, root=0)
     if bad:
         if comm.rank == 0:
             print(bad, file=sys.stderr)
-        return 2
-    from hpc_lfdem.io.runfile import RunWriter
+        return run_control.EXIT_INPUT
+    if args.resume:
+        text, out, ck = comm.bcast((prepared[0].text,) + prepared[1:] if comm.rank == 0
+                                   else None, root=0)
+        sc = scene_mod.load(text)            # every rank: the scene as rank 0 resolved it
+        if ck["run"].get("outcome") in ("finished", "jammed") and _nothing_left(sc, ck):
+            if comm.rank == 0:
+                print(f"hpc-lfdem run: {out} is {ck['run']['outcome']} (strain "
+                      f"{ck['scalars']['strain']:.4f}, step {int(ck['scalars']['steps'])}); "
+                      "nothing to do (raise run.strain or run.max_steps with --set)",
+                      file=sys.stderr)
+            return run_control.EXIT_OK
+    else:                                    # the configuration stays on rank 0
+        initial = prepared[2] if comm.rank == 0 else None
+        head = (prepared[0].text, prepared[1], prepared[3]) if comm.rank == 0 else None
+        text, out, shift = comm.bcast(head, root=0)
+        sc = scene_mod.load(text)
+    from hpc_lfdem.io.runfile import RunWriter, WriteError
     from hpc_lfdem.simulation import Simulation
-    sim = Simulation(sc, comm, initial=initial)
-    writer = RunWriter(out, sim, overwrite=True)
-    # A batch system's SIGTERM (time limit, preemption) ends the run between two steps and
-    # closes the file cleanly; Python runs the handler between HDF5 calls, never inside one.
-    previous = signal.signal(signal.SIGTERM, _terminate)
+    if args.resume:
+        initial = (ck["particles"]["pos_build"], ck["particles"]["radius"]) \
+            if comm.rank == 0 else None
+        sim = Simulation(sc, comm, initial=initial, restore=ck)
+        loop = run_control.Loop.from_info(ck["run"])
+    else:
+        sim = Simulation(sc, comm, initial=initial)
+        if shift:                            # a run file's configuration keeps its shift
+            sim.shift = shift
+            sim.rebuild()
+        loop = run_control.Loop(next_ckpt=sc.run.checkpoint_strain)
     try:
-        run(sim, writer, quiet=args.quiet)
-    except Terminated:
-        if comm.rank == 0:
-            print(f"hpc-lfdem run: terminated by SIGTERM at strain {sim.strain:.4f}; "
-                  f"results so far: {os.path.abspath(out)}", file=sys.stderr)
-        return 128 + signal.SIGTERM
-    finally:
-        writer.close()
-        signal.signal(signal.SIGTERM, previous)
+        writer = RunWriter(out, sim, overwrite=True,
+                           resume=ck["run"] if args.resume else None)
+    except WriteError as exc:
+        run_control.report(f"hpc-lfdem run: error: {exc}")
+        return run_control.EXIT_WRITE
+    if args.resume and comm.rank == 0 and not args.quiet:
+        print(f"resuming {out} from {ck['path']} at strain {sim.strain:.4f}, step "
+              f"{sim.steps} on {comm.size} ranks (checkpoint from {ck['ranks']})", flush=True)
+    with run_control.StopSignals() as stop:
+        try:
+            outcome = run_control.run(sim, writer, loop, stop, quiet=args.quiet)
+        except WriteError as exc:
+            run_control.report(f"hpc-lfdem run: error: {exc}; stopped at strain "
+                               f"{sim.strain:.4f} (step {sim.steps}); the run file holds "
+                               "everything up to its last write")
+            _abandon_on_exit()
+            return run_control.EXIT_WRITE
+    if outcome == "stopped":
+        name = signal.Signals(stop.received).name if stop.received else "a signal"
+        run_control.report(f"hpc-lfdem run: stopped by {name} at strain {sim.strain:.4f} "
+                           f"(step {sim.steps}); final snapshot and checkpoint written; "
+                           f"continue with: hpc-lfdem run --resume {out}")
+        return run_control.EXIT_STOPPED
     if comm.rank == 0:
+        if outcome == "jammed":
+            print(f"hpc-lfdem run: jammed at strain {sim.strain:.4f} (shear rate below "
+                  f"{run_control.JAM_RATE:g} x flow.stress)", file=sys.stderr)
         print(f"results: {os.path.abspath(out)}")
-    return 0
+    return run_control.EXIT_OK
 
 
-class Terminated(Exception):
-    """The run received SIGTERM."""
+def _nothing_left(sc, ck) -> bool:
+    s = ck["scalars"]
+    r = sc.run
+    return abs(s["strain"]) >= r.strain or (r.max_steps > 0 and s["steps"] >= r.max_steps)
 
 
-def _terminate(signum, frame):
-    raise Terminated(signum)
-
-
-def run(sim, writer, quiet: bool = False) -> None:
-    """Advance to run.strain (or run.max_steps), recording time series and snapshots."""
-    r = sim.scene.run
-    comm = sim.comm
-    next_snap = 0.0
-    t0 = last = time.perf_counter()
-    steps0 = sim.steps
-    while abs(sim.strain) < r.strain and (r.max_steps == 0 or sim.steps < r.max_steps):
-        if abs(sim.strain) >= next_snap:     # positions and velocities of the same instant
-            writer.snapshot(sim.solve())
-            next_snap += r.snapshot_every
-        sol = sim.step()
-        if (sim.steps - 1) % r.timeseries_every == 0 or sim.scene.flow.mode == "stress":
-            writer.record(sol)
-        now = time.perf_counter()
-        if not quiet and comm.rank == 0 and now - last >= r.progress_every:
-            last = now
-            rate = (sim.steps - steps0) / (now - t0)
-            strain_rate = abs(sim.strain) / (now - t0)
-            eta = (r.strain - abs(sim.strain)) / max(strain_rate, 1e-300)
-            visc = sol.stress_total[1] / sol.shear_rate if sol.shear_rate else float("nan")
-            print(f"strain {sim.strain:8.4f}  rate {sol.shear_rate:9.4g}  eta {visc:9.4g}  "
-                  f"{rate:7.1f} steps/s  ETA {eta:7.0f} s  imbalance {sim.imbalance:.2f}",
-                  flush=True)
-    writer.snapshot(sim.solve())
+def _abandon_on_exit() -> None:
+    """After a failed write the run file must not be flushed again (HDF5 would write its
+    cached metadata at exit): the process leaves through os._exit (cli.entry)."""
+    from hpc_lfdem import cli
+    cli.EXIT_HARD = True

@@ -69,6 +69,10 @@ SCHEMA: dict[str, dict[str, Key]] = {
         "max_steps": Key(int, 0, 0, None, doc="stop after this many steps (0: no limit)"),
         "skin": Key(float, 0.15, 0.0, 2.0, lo_open=True, doc="neighbour-list skin, in a"),
         "progress_every": Key(float, 10.0, 0.0, None, doc="seconds between progress lines"),
+        "checkpoint_strain": Key(float, 0.5, 0.0, None,
+                                 doc="strain between checkpoints (RUN.h5.ckpt; 0: none by strain)"),
+        "checkpoint_seconds": Key(float, 1800.0, 0.0, None,
+                                  doc="wall-clock seconds between checkpoints (0: none by time)"),
     },
     "solver": {
         "options": Key(str, "", doc="PETSc options, e.g. '-ksp_type cg -pc_type icc'"),
@@ -263,6 +267,15 @@ def _check_consistency(scene: Scene) -> None:
     reach = interaction_range(scene) + scene.run.skin
     if min(lx, ly) < 2.0 * reach + 1e-9:
         need = 2.0 * reach
+        amax = p.radius_ratio
+        lub = scene.lubrication.cutoff * amax if scene.lubrication is not None else 0.0
+        rep = REPULSION_RANGE * scene.repulsion.length if scene.repulsion is not None else 0.0
+        if rep > max(lub, 2.0 * amax, scene.run.skin):
+            raise SceneError(f"repulsion.length = {scene.repulsion.length}: its range "
+                             f"{REPULSION_RANGE:g} λ = {rep:.3g} a makes the interaction reach "
+                             f"{reach:.3g} a, more than half the box {lx:.2f} x {ly:.2f}; "
+                             f"allowed: λ < {(0.5 * min(lx, ly) - 2 * amax - scene.run.skin) / REPULSION_RANGE:.3g} "
+                             "for this box (or a larger particles.N)")
         raise SceneError(f"particles.N = {p.N}: box {lx:.2f} x {ly:.2f} is smaller than twice the "
                          f"interaction range plus skin ({need:.2f}); increase N or change "
                          "box.aspect")

@@ -1,0 +1,153 @@
+"""The run loop of `hpc-lfdem run`: snapshots, time series, checkpoints, stop signals.
+
+Exit codes of `hpc-lfdem run` (the same on 1 and N ranks):
+  0   finished (run.strain or run.max_steps reached; also a jammed packing, status 'jammed')
+  2   bad input (one line naming the key or file), before any work
+  74  a write failed (full disk, quota, I/O error): the message names the file and the cause
+  75  stopped by SIGTERM, SIGINT or SIGUSR1 after a final snapshot and checkpoint: continue
+      with `hpc-lfdem run --resume RUN.h5` (the batch templates resubmit on 75)
+  1   an unexpected error (the job is aborted on every rank, see cli.py)
+
+Signals: the handler only sets a flag. Every step the ranks combine their flags with one
+Allreduce (MAX) of three integers: a signal seen by any rank, and rank 0's wall-clock
+decisions (a status write is due, a checkpoint is due), so every rank stops, writes or
+checkpoints at the same step. Cost: ~10-30 µs per step on 2 ranks of one node against
+milliseconds per step (docs/format.md).
+"""
+from __future__ import annotations
+
+import signal
+import sys
+import time
+from dataclasses import dataclass
+
+import numpy as np
+from mpi4py import MPI
+
+from hpc_lfdem.io import checkpoint
+
+EXIT_OK, EXIT_INPUT, EXIT_WRITE, EXIT_STOPPED = 0, 2, 74, 75
+STOP_SIGNALS = (signal.SIGTERM, signal.SIGINT, signal.SIGUSR1)
+STATUS_SECONDS = 10.0      # wall-clock seconds between status writes (heartbeat) to the run file
+JAM_RATE = 1e-6            # |γ̇| below JAM_RATE·flow.stress (γ̇0 units) at the end: 'jammed'
+
+
+class StopSignals:
+    """Catch SIGTERM, SIGINT and SIGUSR1 for the lifetime of a `with` block; `received` is
+    the last signal number (0: none)."""
+
+    def __init__(self):
+        self.received = 0
+        self._previous = {}
+
+    def _handler(self, signum, frame):
+        self.received = signum
+
+    def __enter__(self):
+        for s in STOP_SIGNALS:
+            self._previous[s] = signal.signal(s, self._handler)
+        return self
+
+    def __exit__(self, *exc):
+        for s, h in self._previous.items():
+            signal.signal(s, h)
+        return False
+
+
+@dataclass
+class Loop:
+    """Run-loop numbers kept in checkpoints: strain of the next snapshot and of the next
+    checkpoint (|strain| units)."""
+    next_snap: float = 0.0
+    next_ckpt: float = 0.0
+
+    @classmethod
+    def from_info(cls, info: dict) -> "Loop":
+        return cls(float(info["next_snap"]), float(info["next_ckpt"]))
+
+
+def write_checkpoint(sim, writer, loop: Loop, outcome: str = "running") -> None:
+    """Write the buffered rows, then the checkpoint (collective). The checkpoint records how
+    many rows and snapshots the run file held, so a resume cuts off what came after it."""
+    writer.flush()
+    info = {"n_rows": writer.n_rows, "n_snapshots": writer.n_snapshots,
+            "next_snap": loop.next_snap, "next_ckpt": loop.next_ckpt, "outcome": outcome,
+            "written": time.time()}
+    err = None
+    try:
+        checkpoint.write(writer.path, sim, info)
+    except OSError as exc:
+        from hpc_lfdem.io.runfile import _describe
+        err = _describe(checkpoint.paths(writer.path)[2], exc)
+    err = sim.comm.bcast(err, root=0)
+    if err:
+        from hpc_lfdem.io.runfile import WriteError
+        raise WriteError(err)
+
+
+def done(sim) -> bool:
+    r = sim.scene.run
+    return abs(sim.strain) >= r.strain or (r.max_steps > 0 and sim.steps >= r.max_steps)
+
+
+def run(sim, writer, loop: Loop, stop: StopSignals, quiet: bool = False) -> str:
+    """Advance to run.strain (or run.max_steps). Returns 'finished', 'jammed' or 'stopped'
+    (a stop signal); the run file and the checkpoint are complete in every case."""
+    r = sim.scene.run
+    comm = sim.comm
+    t0 = last = last_status = last_ckpt = time.perf_counter()
+    steps0 = sim.steps
+    flags = np.zeros(3, dtype=np.int32)
+    stopped = False
+    last_rate = float("inf")
+    while not done(sim):
+        if abs(sim.strain) >= loop.next_snap:     # positions and velocities of one instant
+            writer.snapshot(sim.solve())
+            loop.next_snap += r.snapshot_every
+        sol = sim.step()
+        last_rate = sol.shear_rate
+        if (sim.steps - 1) % r.timeseries_every == 0 or sim.scene.flow.mode == "stress":
+            writer.record(sol)
+        now = time.perf_counter()
+        flags[0] = stop.received
+        flags[1] = comm.rank == 0 and now - last_status >= STATUS_SECONDS
+        flags[2] = (comm.rank == 0 and r.checkpoint_seconds > 0
+                    and now - last_ckpt >= r.checkpoint_seconds)
+        comm.Allreduce(MPI.IN_PLACE, flags, op=MPI.MAX)
+        by_strain = r.checkpoint_strain > 0 and abs(sim.strain) >= loop.next_ckpt
+        if by_strain or flags[2]:
+            while r.checkpoint_strain > 0 and loop.next_ckpt <= abs(sim.strain):
+                loop.next_ckpt += r.checkpoint_strain
+            write_checkpoint(sim, writer, loop)
+            last_ckpt = last_status = now
+        elif flags[1]:
+            writer.flush()
+            last_status = now
+        if flags[0]:
+            stopped = True
+            break
+        if not quiet and comm.rank == 0 and now - last >= r.progress_every:
+            last = now
+            rate = (sim.steps - steps0) / (now - t0)
+            strain_rate = abs(sim.strain) / (now - t0)
+            eta = (r.strain - abs(sim.strain)) / max(strain_rate, 1e-300)
+            visc = sol.stress_total[1] / sol.shear_rate if sol.shear_rate else float("nan")
+            print(f"strain {sim.strain:8.4f}  rate {sol.shear_rate:9.4g}  eta {visc:9.4g}  "
+                  f"{rate:7.1f} steps/s  ETA {eta:7.0f} s  imbalance {sim.imbalance:.2f}",
+                  flush=True)
+    outcome = "stopped" if stopped else "finished"
+    if (not stopped and abs(sim.strain) < r.strain and sim.scene.flow.mode == "stress"
+            and abs(last_rate) < JAM_RATE * sim.scene.flow.stress):
+        outcome = "jammed"
+    final = abs(sim.strain) >= loop.next_snap      # the regular snapshot of this instant
+    if final:
+        loop.next_snap += r.snapshot_every
+    writer.snapshot(sim.solve(), reason="" if final else ("stop" if stopped else "end"))
+    writer.status = outcome
+    write_checkpoint(sim, writer, loop, outcome)
+    return outcome
+
+
+def report(msg: str, comm=MPI.COMM_WORLD) -> None:
+    if comm.rank == 0:
+        print(msg, file=sys.stderr, flush=True)
