@@ -50,19 +50,23 @@ def main(argv: list[str] | None = None) -> int:
 
 
 def entry() -> None:
-    """Console entry point: main(), then exit with its code (os._exit after a failed write)."""
+    """Console entry point: main(), then exit with its code. A non-zero code (2 bad input,
+    74 write failure, 75 stopped) leaves through MPI_Finalize and os._exit on every rank, so
+    that mpirun/srun report that code: under `python -m mpi4py` a SystemExit with a non-zero
+    code would be turned into MPI_Abort (exit 1 and a banner). After a failed write this
+    also keeps HDF5 from flushing the damaged session at exit."""
     code = main()
-    if EXIT_HARD:
-        sys.stdout.flush()
-        sys.stderr.flush()
-        try:
-            from mpi4py import MPI
-            if MPI.Is_initialized() and not MPI.Is_finalized():
-                MPI.COMM_WORLD.Barrier()
-                MPI.Finalize()
-        finally:
-            os._exit(code)
-    sys.exit(code)
+    if code == 0 and not EXIT_HARD:
+        sys.exit(0)
+    sys.stdout.flush()
+    sys.stderr.flush()
+    try:
+        from mpi4py import MPI
+        if MPI.Is_initialized() and not MPI.Is_finalized():
+            MPI.COMM_WORLD.Barrier()
+            MPI.Finalize()
+    finally:
+        os._exit(code)
 
 
 if __name__ == "__main__":

@@ -126,6 +126,8 @@ def _differs(a, b) -> bool:
 
 def main(args: argparse.Namespace) -> int:
     comm = MPI.COMM_WORLD
+    from petsc4py import PETSc  # noqa: F401 - PETSc's initialisation is collective: every
+                                # rank here, before rank 0 alone tries the solver options
     bad, prepared = None, None
     if comm.rank == 0:                       # checked before any work, the verdict shared
         try:
