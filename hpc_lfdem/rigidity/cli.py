@@ -5,6 +5,7 @@ Run under mpirun for the parallel game; rank 0 does all file I/O.
 from __future__ import annotations
 
 import argparse
+import os
 import time
 
 
@@ -27,6 +28,35 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
     p.add_argument("--batch", type=int, default=64, help="snapshots dealt to the ranks at once")
     p.set_defaults(func=run)
     return p
+
+
+CREATED_BY = "hpc-lfdem rigidity --lfdem"
+
+
+def refuse_foreign(out: str) -> None:
+    """--out may replace only a file an earlier `rigidity --lfdem` made."""
+    import h5py
+    if not os.path.exists(out):
+        return
+    try:
+        with h5py.File(out, "r") as g:
+            mine = g.attrs.get("created_by", "") == CREATED_BY
+    except OSError:
+        mine = False
+    if not mine:
+        raise ValueError(f"--out {out} exists and was not written by rigidity --lfdem; "
+                         "choose another --out or remove it")
+
+
+def check_ids(path: str, n: int, snaps: list, given: int | None) -> None:
+    """Every particle label in [0, N)."""
+    for s in snaps:
+        for ids in (s["i"], s["j"]):
+            if ids.size and (ids.min() < 0 or ids.max() >= n):
+                bad = int(ids.max() if ids.max() >= n else ids.min())
+                src = "--np" if given else "the '# np' header"
+                raise ValueError(f"{path}: particle label {bad} at strain {s['strain']:g} is "
+                                 f"outside [0, {n}) ({src} gives N = {n})")
 
 
 def _comm():
@@ -53,9 +83,16 @@ def run(args) -> int:
         if root:
             from hpc_lfdem.rigidity.lfdem import read_int_file
 
+            out = args.out or args.lfdem + ".rigidity.h5"
             try:
                 n, snaps = read_int_file(args.lfdem, args.n_particles)
-                f = h5py.File(args.out or args.lfdem + ".rigidity.h5", "w")
+                check_ids(args.lfdem, n, snaps, args.n_particles)
+                refuse_foreign(out)
+                f = h5py.File(out, "w")
+                f.attrs["created_by"] = CREATED_BY
+            except UnicodeDecodeError as exc:
+                error = (f"{args.lfdem}: not UTF-8 text (byte 0x{exc.object[exc.start]:02x} at "
+                         f"offset {exc.start}); expected an LF-DEM int_*.dat file")
             except (OSError, ValueError) as exc:
                 error = str(exc)
             else:
@@ -73,9 +110,14 @@ def run(args) -> int:
             except OSError as exc:
                 error = f"{args.run}: {exc}"
             else:
-                box = (float(f["box"].attrs["Lx"]), float(f["box"].attrs["Ly"]))
-                names = store.snapshot_names(f)
-                n_batches = (len(names) + batch - 1) // batch
+                try:
+                    box = (float(f["box"].attrs["Lx"]), float(f["box"].attrs["Ly"]))
+                    names = store.snapshot_names(f)
+                    n_batches = (len(names) + batch - 1) // batch
+                except (KeyError, ValueError, TypeError) as exc:
+                    f.close()
+                    error = (f"{args.run}: not an hpc-lfdem run file (needs /box with Lx, Ly "
+                             f"and /snapshots; {exc})")
         get = lambda b: [store.read_snapshot(f, x) for x in names[b * batch:(b + 1) * batch]]  # noqa: E731
     if comm is not None:
         error = comm.bcast(error, root=0)
