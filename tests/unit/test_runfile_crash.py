@@ -1,5 +1,6 @@
 """A run stopped by the batch system (SIGTERM) keeps everything it wrote: the file opens, every
-snapshot in /snapshots is complete, and the time series is readable."""
+snapshot in /snapshots is complete, and the time series is readable; it exits 75 (stopped,
+resumable: run_control.py)."""
 import os
 import signal
 import subprocess
@@ -25,8 +26,8 @@ def test_sigterm_mid_run_leaves_a_complete_file(tmp_path):
     assert proc.poll() is None, proc.communicate()
     proc.send_signal(signal.SIGTERM)
     _, err = proc.communicate(timeout=60)
-    assert proc.returncode == 128 + signal.SIGTERM, err
-    assert "terminated by SIGTERM" in err and "Traceback" not in err
+    assert proc.returncode == 75, err
+    assert "stopped by SIGTERM" in err and "Traceback" not in err
     with h5py.File(out, "r") as f:
         snaps = sorted(f["snapshots"])
         assert len(snaps) >= 2

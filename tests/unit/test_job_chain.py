@@ -1,0 +1,68 @@
+"""jobs/run.sbatch as a restart chain, driven locally: a fake `sbatch` on PATH queues the
+job, a fake `srun` runs the command, and the driver runs each queued job and sends it USR1
+after a short 'time limit' (as SLURM's --signal=B:USR1@300 does). The chain resubmits itself
+until the run is finished, and the run file then holds the uninterrupted time series."""
+from __future__ import annotations
+
+import os
+import signal
+import stat
+import subprocess
+import sys
+import time
+
+import h5py
+import numpy as np
+
+ROOT = os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
+LIMIT = 4.0        # seconds of each fake job before its USR1
+
+
+def _exe(path, text):
+    path.write_text(text)
+    path.chmod(path.stat().st_mode | stat.S_IEXEC)
+
+
+def test_chain_resubmits_until_finished(tmp_path):
+    bin_ = tmp_path / "bin"
+    bin_.mkdir()
+    queue = tmp_path / "queue"
+    # sbatch: remember the command line (options dropped), print a job id
+    _exe(bin_ / "sbatch", f'#!/bin/bash\nargs=()\nfor a in "$@"; do case "$a" in --*) ;; '
+         f'*) args+=("$a");; esac; done\nprintf "%q " "${{args[@]}}" >> {queue}\n'
+         f'echo >> {queue}\necho "Submitted batch job $RANDOM"\n')
+    _exe(bin_ / "srun", '#!/bin/bash\nwhile [[ "$1" == --* ]]; do shift; done\nexec "$@"\n')
+    scene = tmp_path / "chain.toml"
+    scene.write_text("[particles]\nN = 100\nphi = 0.74\n[run]\nstrain = 100\nmax_steps = 900\n"
+                     "snapshot_every = 0.01\ncheckpoint_strain = 0.01\n[contact]\n"
+                     "[repulsion]\n[lubrication]\n")
+    env = {k: v for k, v in os.environ.items()
+           if not k.startswith(("OMPI_", "PMIX_", "PRTE_", "OPAL_", "HYDRA_", "PMI_"))}
+    env.update(PATH=f"{bin_}:{env['PATH']}", PYTHON=sys.executable,
+               OUTDIR=str(tmp_path / "out"), SLURM_JOB_NAME="chain", SLURM_NTASKS="1",
+               SLURM_JOB_NUM_NODES="1", CHAIN_SCRIPT=os.path.join(ROOT, "jobs/run.sbatch"),
+               PYTHONPATH=ROOT)
+    subprocess.run(["sbatch", "jobs/run.sbatch", str(scene)], cwd=ROOT, env=env, check=True,
+                   capture_output=True)
+    jobs, codes = 0, []
+    while queue.read_text().strip() and jobs < 12:
+        lines = queue.read_text().strip().splitlines()
+        queue.write_text("\n".join(lines[1:]) + ("\n" if len(lines) > 1 else ""))
+        jobs += 1
+        env["SLURM_JOB_ID"] = str(1000 + jobs)
+        proc = subprocess.Popen(["bash", "-c", "exec bash " + lines[0]], cwd=ROOT, env=env,
+                                stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+        try:
+            proc.wait(timeout=LIMIT)
+        except subprocess.TimeoutExpired:
+            proc.send_signal(signal.SIGUSR1)       # the batch shell gets the signal
+        out, _ = proc.communicate(timeout=120)
+        codes.append(proc.returncode)
+        assert proc.returncode == 0, out
+    run = tmp_path / "out" / "run.h5"
+    assert jobs >= 2, "the run finished in the first job: raise max_steps"
+    with h5py.File(run, "r") as f:
+        assert f.attrs["status"] == "finished"
+        t = f["timeseries/time"][()]
+        assert len(t) == 900 and np.all(np.diff(t) > 0)
+        assert int(f["provenance"].attrs["resumes"]) == jobs - 1
