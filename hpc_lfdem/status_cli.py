@@ -46,7 +46,7 @@ def read_status(path: str, window: float = 0.2, tries: int = 5) -> dict:
                 target = float(f.attrs.get("target_strain",
                                            f["scene"].attrs.get("run.strain", np.nan)))
             break
-        except OSError as exc:
+        except (OSError, RuntimeError, KeyError) as exc:   # caught mid-session: again
             last = exc
             time.sleep(0.2)
     else:

@@ -258,7 +258,10 @@ def end_of_step_stresses(sim, sol, dt, check_limit=False):
     hydro = k * s_lub + np.array([0.0, (1 + 2.5 * sim.phi) * rate, 0.0])
     if check_limit:     # the limit holds for the forces applied in the step, not only for ξ
         ftan = np.abs(np.sum(fc * t, axis=1))
-        assert np.all(ftan[c] <= mu * kn * (-h[c]) * (1 + 1e-9))
+        # h = r − a_i − a_j carries an absolute round-off of ~1e-16 (a_i + a_j): at overlaps
+        # of 1e-8 a that is 1e-8 relative, so the bound has an absolute part too
+        round_off = 1e-13 * (rad[pi[c]] + rad[pj[c]])
+        assert np.all(ftan[c] <= mu * kn * ((-h[c]) * (1 + 1e-9) + round_off))
     return hydro, k * dipoles(fc), k * dipoles(frep)
 
 
