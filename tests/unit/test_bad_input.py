@@ -193,3 +193,12 @@ def test_rigidity_out_never_replaces_a_foreign_file(tmp_path):
     mine = tmp_path / "mine.h5"
     assert rig("--lfdem", str(p), "--out", str(mine)).returncode == 0
     assert rig("--lfdem", str(p), "--out", str(mine)).returncode == 0   # its own: replaced
+
+
+def test_too_many_ranks_is_named_before_any_work():
+    """The slab check (3+ ranks on a small box) gives a message, not SlabDomain's traceback."""
+    from hpc_lfdem import preflight
+    sc = scene_mod.load(None, ["particles.N=100", "particles.phi=0.74"])
+    with pytest.raises(preflight.InputError, match="ranks give slabs .* use at most"):
+        preflight.check_ranks(sc, 4)
+    preflight.check_ranks(sc, 2)
