@@ -200,5 +200,5 @@ def test_too_many_ranks_is_named_before_any_work():
     from hpc_lfdem import preflight
     sc = scene_mod.load(None, ["particles.N=100", "particles.phi=0.74"])
     with pytest.raises(preflight.InputError, match="ranks give slabs .* use at most"):
-        preflight.check_ranks(sc, 4)
+        preflight.check_ranks(sc, 8)
     preflight.check_ranks(sc, 2)
