@@ -186,6 +186,9 @@ def main(args: argparse.Namespace) -> int:
                                "everything up to its last write")
             _abandon_on_exit()
             return run_control.EXIT_WRITE
+        except Exception:
+            writer.mark_failed()             # then cli.abort_on_exception ends every rank
+            raise
     if outcome == "stopped":
         name = signal.Signals(stop.received).name if stop.received else "a signal"
         run_control.report(f"hpc-lfdem run: stopped by {name} at strain {sim.strain:.4f} "

@@ -333,6 +333,18 @@ class RunWriter:
         self._rows_written()
         self.n_snapshots += 1
 
+    def mark_failed(self) -> None:
+        """Best effort, rank 0 alone, no collective (another rank may be the one that
+        failed): status 'failed' in the run file. Never raises."""
+        if self.comm.rank != 0:
+            return
+        try:
+            with h5py.File(self.path, "r+", locking=False) as f:
+                f.attrs["status"] = "failed"
+                f.attrs["heartbeat"] = time.time()
+        except Exception:                           # noqa: BLE001
+            pass
+
     def close(self) -> None:
         """Write what is buffered (collective). Nothing stays open between sessions."""
         if self.pending:
