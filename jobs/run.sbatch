@@ -74,19 +74,23 @@ set -e
 trap - USR1 TERM
 echo "run exited with $rc"
 
-# 75: stopped by the signal, checkpoint written. Decide on the run file's status too (a
-# launcher may report its own code): 4 = stopped, 6 = dead (killed without its stop).
+# Decide on the run file's status, not only on the exit code (a launcher may report its own
+# code, and the signal may come just as the run ends): 0 finished, 5 jammed: done;
+# 4 stopped (exit 75, checkpoint written), 6 dead (killed without its stop): resubmit.
 st=0; "$PYTHON" -m hpc_lfdem.cli status "$RUN" || st=$?
-if [ "$rc" -eq 75 ] || [ "$st" -eq 4 ] || [ "$st" -eq 6 ]; then
-  if [ "$CHAIN_JOB" -ge "$MAX_JOBS" ]; then
-    echo "chain: $MAX_JOBS jobs done, not resubmitting; continue with --resume $RUN"
-    exit 75
-  fi
-  # the job script itself: SLURM runs a spooled copy as $0, so ask for the submitted one
-  script=${CHAIN_SCRIPT:-$(scontrol show job "$SLURM_JOB_ID" 2>/dev/null \
-                           | sed -n 's/^ *Command=\([^ ]*\).*/\1/p')}
-  echo "chain: resubmitting $script to continue $RUN"
-  sbatch --export=ALL "$script" "$SCENE" "$@"
-  exit 0
-fi
-exit "$rc"
+case "$st" in
+  0|5) echo "chain: run done"; exit 0 ;;
+  4|6)
+    if [ "$CHAIN_JOB" -ge "$MAX_JOBS" ]; then
+      echo "chain: $MAX_JOBS jobs done, not resubmitting; continue with --resume $RUN"
+      exit 75
+    fi
+    # the job script itself: SLURM runs a spooled copy as $0, so ask for the submitted one
+    script=${CHAIN_SCRIPT:-$(scontrol show job "$SLURM_JOB_ID" 2>/dev/null \
+                             | sed -n 's/^ *Command=\([^ ]*\).*/\1/p')}
+    echo "chain: resubmitting $script to continue $RUN"
+    sbatch --export=ALL "$script" "$SCENE" "$@"
+    exit 0 ;;
+  *) echo "chain: run exited with $rc, status code $st; not resubmitting"
+     [ "$rc" -ne 0 ] && exit "$rc"; exit 1 ;;
+esac

@@ -1,6 +1,7 @@
 """jobs/run.sbatch as a restart chain, driven locally: a fake `sbatch` on PATH queues the
 job, a fake `srun` runs the command, and the driver runs each queued job and sends it USR1
-after a short 'time limit' (as SLURM's --signal=B:USR1@300 does). The chain resubmits itself
+(as SLURM's --signal=B:USR1@300 does) once the job has written a checkpoint of its own, so
+that every job does some work and none finishes the run alone, however fast the machine. The chain resubmits itself
 until the run is finished, and the run file then holds the uninterrupted time series."""
 from __future__ import annotations
 
@@ -15,7 +16,6 @@ import h5py
 import numpy as np
 
 ROOT = os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
-LIMIT = 4.0        # seconds of each fake job before its USR1
 
 
 def _exe(path, text):
@@ -33,8 +33,8 @@ def test_chain_resubmits_until_finished(tmp_path):
          f'echo >> {queue}\necho "Submitted batch job $RANDOM"\n')
     _exe(bin_ / "srun", '#!/bin/bash\nwhile [[ "$1" == --* ]]; do shift; done\nexec "$@"\n')
     scene = tmp_path / "chain.toml"
-    scene.write_text("[particles]\nN = 100\nphi = 0.74\n[run]\nstrain = 100\nmax_steps = 900\n"
-                     "snapshot_every = 0.01\ncheckpoint_strain = 0.01\n[contact]\n"
+    scene.write_text("[particles]\nN = 100\nphi = 0.74\n[run]\nstrain = 100\nmax_steps = 600\n"
+                     "snapshot_every = 0.01\ncheckpoint_strain = 0.03\n[contact]\n"
                      "[repulsion]\n[lubrication]\n")
     env = {k: v for k, v in os.environ.items()
            if not k.startswith(("OMPI_", "PMIX_", "PRTE_", "OPAL_", "HYDRA_", "PMI_"))}
@@ -52,10 +52,13 @@ def test_chain_resubmits_until_finished(tmp_path):
         env["SLURM_JOB_ID"] = str(1000 + jobs)
         proc = subprocess.Popen(["bash", "-c", "exec bash " + lines[0]], cwd=ROOT, env=env,
                                 stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
-        try:
-            proc.wait(timeout=LIMIT)
-        except subprocess.TimeoutExpired:
-            proc.send_signal(signal.SIGUSR1)       # the batch shell gets the signal
+        ckpt = tmp_path / "out" / "run.h5.ckpt"
+        t0 = time.time()
+        while proc.poll() is None and time.time() < t0 + 120:
+            if ckpt.exists() and ckpt.stat().st_mtime > t0 + 0.2:   # this job's checkpoint
+                proc.send_signal(signal.SIGUSR1)     # the batch shell gets the 'time limit'
+                break
+            time.sleep(0.05)
         out, _ = proc.communicate(timeout=120)
         codes.append(proc.returncode)
         assert proc.returncode == 0, out
@@ -64,5 +67,5 @@ def test_chain_resubmits_until_finished(tmp_path):
     with h5py.File(run, "r") as f:
         assert f.attrs["status"] == "finished"
         t = f["timeseries/time"][()]
-        assert len(t) == 900 and np.all(np.diff(t) > 0)
+        assert len(t) == 600 and np.all(np.diff(t) > 0)
         assert int(f["provenance"].attrs["resumes"]) == jobs - 1
