@@ -63,8 +63,19 @@ SCHEMA: dict[str, dict[str, Key]] = {
         "strain": Key(float, 2.0, 0.0, None, lo_open=True, doc="total strain"),
         "disp_max": Key(float, 2e-3, 0.0, 0.1, lo_open=True,
                         doc="largest non-affine (or sliding) displacement per step, in a"),
-        "dt_max": Key(float, 1e4, 0.0, None, lo_open=True,
+        "dt_max": Key(float, 1e4, 1e-8, None,
                       doc="longest step, in 1/γ̇0: bounds dt where a jammed packing comes to rest"),
+        "dt_min": Key(float, 1e-12, 0.0, None,
+                      doc="a step shorter than this stops the run as failed (an instability)"),
+        "max_overlap": Key(float, 0.1, 0.0, 2.0, lo_open=True,
+                           doc="an overlap beyond this (in a) stops the run as failed: "
+                               "contact.kn too soft for the stress"),
+        "jam_window": Key(int, 1000, 0, None,
+                          doc="steps over which a stress-controlled run is judged jammed "
+                              "(0: never)"),
+        "jam_viscosity": Key(float, 1e6, 0.0, None, lo_open=True,
+                             doc="jammed when σ Δt/Δγ over jam_window steps exceeds this "
+                                 "(η0 units)"),
         "integrator": Key(str, "euler", choices=("euler", "midpoint")),
         "scheme": Key(str, "explicit", choices=("explicit", "implicit"),
                       doc="'explicit': LF-DEM's (springs and repulsion at the step's start, dt "
@@ -76,6 +87,10 @@ SCHEMA: dict[str, dict[str, Key]] = {
         "max_steps": Key(int, 0, 0, None, doc="stop after this many steps (0: no limit)"),
         "skin": Key(float, 0.15, 0.0, 2.0, lo_open=True, doc="neighbour-list skin, in a"),
         "progress_every": Key(float, 10.0, 0.0, None, doc="seconds between progress lines"),
+        "checkpoint_strain": Key(float, 0.5, 0.0, None,
+                                 doc="strain between checkpoints (RUN.h5.ckpt; 0: none by strain)"),
+        "checkpoint_seconds": Key(float, 1800.0, 0.0, None,
+                                  doc="wall-clock seconds between checkpoints (0: none by time)"),
     },
     "solver": {
         "options": Key(str, "", doc="PETSc options, e.g. '-ksp_type cg -pc_type icc'"),
@@ -267,6 +282,9 @@ def _check_consistency(scene: Scene) -> None:
         raise SceneError(f"lubrication.cutoff = {lub.cutoff}: with model = 'tangential' it "
                          f"must be below 1 - lubrication.delta = {1.0 - lub.delta:g}, so that "
                          "log(1/(ξ+δ)) stays positive")
+    if scene.run.dt_min >= scene.run.dt_max:
+        raise SceneError(f"run.dt_min = {scene.run.dt_min} must be below run.dt_max = "
+                         f"{scene.run.dt_max}")
     rep = scene.repulsion
     if rep is not None and math.exp(-repulsion_reach(scene) / rep.length) > 0.01:
         raise SceneError(f"repulsion.length = {rep.length}: the repulsion is cut at a reduced "

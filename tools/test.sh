@@ -21,6 +21,7 @@ echo "== serial suite"
 # llvmlite's own DeprecationWarning (Debian's numba 0.56 on Python 3.11) is not ours to fix
 run_suite "$py" -m pytest -W "ignore:path is deprecated" tests/unit tests/validation "$@"
 echo "== two-rank suite (mpirun -n 2)"
-run_suite mpirun -n 2 $mpiflags "$py" -m mpi4py -m pytest --color=no \
+# a rank whose test fails alone leaves the other waiting: bound the suite
+run_suite timeout 1200 mpirun -n 2 $mpiflags "$py" -m mpi4py -m pytest --color=no \
   -W "ignore:path is deprecated" tests/mpi "$@"
 exit "$status"

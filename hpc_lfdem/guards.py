@@ -1,0 +1,89 @@
+"""Watching a run for what must stop it: shear jamming (a result), and numbers that went wrong
+(a failure). The run loop asks `Watch.local_flags` for this rank's part, reduces it with its
+other per-step flags, and asks `Watch.verdict` what the reduced flags and the global shear
+rate mean.
+
+Criteria (documented in docs/physics.md, "Stopping"):
+- jammed: under stress control, over the last `run.jam_window` steps the strain gained,
+  |Δγ|, is below the flow would give at the viscosity `run.jam_viscosity`:
+  |Δγ| < σ Δt / η_jam. A flowing suspension near φ_c has η/η0 ~ 1e3–1e4; a jammed packing
+  creeps at 1e8 and more, or rattles with γ̇ changing sign, its strain going nowhere;
+- not finite: a velocity or the shear rate is NaN or infinite;
+- overlap: the largest overlap exceeds `run.max_overlap` (in a): the contacts are too soft
+  for the stress;
+- unstable: under stress control the shear rate changed sign in more than half of the last
+  100 steps while the run was not jammed: the explicit time step is too long for the
+  stiffest contact mode;
+- dt collapse: dt below `run.dt_min`.
+"""
+from __future__ import annotations
+
+import math
+from collections import deque
+
+import numpy as np
+
+from hpc_lfdem.parallel.reduce import allmax
+
+NOT_FINITE, OVERLAP = 1, 2          # bits of the local flag
+FLIP_WINDOW = 100
+
+
+class Watch:
+    """Per-run memory of the last steps (strain, time, sign of γ̇)."""
+
+    def __init__(self, scene):
+        self.run, self.flow = scene.run, scene.flow
+        self.window = deque(maxlen=max(self.run.jam_window, 1) + 1)
+        self.signs = deque(maxlen=FLIP_WINDOW + 1)
+
+    def local_flags(self, sim, sol) -> int:
+        """This rank's flag bits for the step just taken (sol: the solution that moved it)."""
+        bits = 0
+        if not np.all(np.isfinite(sol.v[:sim.n])) or not math.isfinite(sol.shear_rate):
+            bits |= NOT_FINITE
+        if sim.max_overlap() > self.run.max_overlap:
+            bits |= OVERLAP
+        return bits
+
+    def verdict(self, sim, sol, bits: int) -> tuple[str, str] | None:
+        """None to go on, else (outcome, message): outcome 'jammed' or 'failed'."""
+        if bits & NOT_FINITE:
+            return "failed", (f"not finite: NaN or infinite velocities or shear rate at step "
+                              f"{sim.steps} (strain {sim.strain:.6g}); lower run.disp_max, or "
+                              "use run.scheme = 'implicit' for stiff contacts")
+        if bits & OVERLAP:             # every rank has the same bits: a collective is safe
+            worst = allmax(sim.comm, sim.max_overlap())
+            return "failed", (f"overlap {worst:.3g} a exceeds run.max_overlap "
+                              f"= {self.run.max_overlap} at step {sim.steps} (strain "
+                              f"{sim.strain:.6g}): contact.kn = {sim.params.kn:g} is too soft "
+                              "for this stress; raise it (overlaps scale as σ/kn)")
+        if sim.dt < self.run.dt_min:
+            return "failed", (f"dt = {sim.dt:.3g} fell below run.dt_min = {self.run.dt_min:g} "
+                              f"at step {sim.steps}: the velocities grew without bound (an "
+                              "instability); lower run.disp_max or raise run.dt_min only if "
+                              "this is meant")
+        if self.flow.mode != "stress":
+            return None
+        self.window.append((sim.strain, sim.time))
+        self.signs.append(sol.shear_rate > 0)
+        full = self.run.jam_window > 0 and len(self.window) == self.window.maxlen
+        if full:
+            (g0, t0), (g1, t1) = self.window[0], self.window[-1]
+            if abs(g1 - g0) * self.run.jam_viscosity < self.flow.stress * (t1 - t0):
+                return "jammed", (f"jammed at strain {sim.strain:.6g}: over the last "
+                                  f"{self.run.jam_window} steps the strain grew by "
+                                  f"{abs(g1 - g0):.3g} in a time {t1 - t0:.3g}, a viscosity "
+                                  f"above run.jam_viscosity = {self.run.jam_viscosity:g}")
+        # rattling in a jammed packing flips γ̇ too: jamming, judged over its longer window,
+        # goes first
+        if len(self.signs) == self.signs.maxlen and (full or self.run.jam_window == 0):
+            s = np.array(self.signs)
+            flips = int(np.sum(s[1:] != s[:-1]))
+            if flips > FLIP_WINDOW // 2:
+                return "failed", (f"unstable: the shear rate changed sign in {flips} of the "
+                                  f"last {FLIP_WINDOW} steps (step {sim.steps}, strain "
+                                  f"{sim.strain:.6g}): the time step is too long for the "
+                                  "contact stiffness; lower run.disp_max, or use "
+                                  "run.scheme = 'implicit'")
+        return None
