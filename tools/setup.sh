@@ -5,7 +5,8 @@ set -euo pipefail
 here=$(cd "$(dirname "$0")/.." && pwd)
 venv="$here/.venv"
 pkgs="python3-petsc4py python3-mpi4py python3-h5py-mpi python3-numba python3-pytest python3-venv
-      python3-setuptools python3-wheel openmpi-bin"
+      python3-setuptools python3-wheel openmpi-bin
+      python3-scipy python3-matplotlib python3-emcee"
 missing=""
 for p in $pkgs; do dpkg -s "$p" >/dev/null 2>&1 || missing="$missing $p"; done
 if [ -n "$missing" ]; then
@@ -29,4 +30,4 @@ if ! (cd / && "$venv/bin/python" -c "import hpc_lfdem") >/dev/null 2>&1; then
   # --no-deps: the dependencies come from Debian; pip must not pull a serial h5py or numpy 2.
   "$venv/bin/pip" install -q --no-deps --no-build-isolation -e "$here" >/dev/null
 fi
-"$venv/bin/python" -c 'import numpy, mpi4py, petsc4py, numba, h5py, hpc_lfdem' 
+"$venv/bin/python" -c 'import numpy, mpi4py, petsc4py, numba, h5py, scipy, matplotlib, emcee, hpc_lfdem'
