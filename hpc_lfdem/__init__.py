@@ -31,3 +31,9 @@ def _set_numba_cache() -> None:
 
 
 _set_numba_cache()
+
+
+def open_run(path: str):
+    """Open a run file read-only (hpc_lfdem.io.reader.Run; no MPI needed)."""
+    from hpc_lfdem.io.reader import open_run as _open_run
+    return _open_run(path)
