@@ -1,0 +1,206 @@
+"""Errors of correlated time series: integrated autocorrelation time, blocking, jackknife.
+
+Convention: the integrated autocorrelation time is τ = 1 + 2 Σ_{t≥1} ρ(t) (in samples), so the
+variance of the mean of n samples is σ² τ / n (τ = 1 for independent samples; an AR(1) series
+with coefficient r has τ = (1 + r)/(1 − r)). This is emcee's convention.
+
+- `integrated_time`: τ with Sokal's automatic window (smallest M with M ≥ c τ(M), c = 5), the
+  autocorrelation from an FFT. emcee.autocorr.integrated_time computes the same estimator
+  (tested to agree); this one also returns whether the series is long enough (n ≥ 50 τ,
+  emcee's own criterion) instead of raising.
+- `blocking`: Flyvbjerg–Petersen blocking; the error of the mean at the plateau is an
+  independent check of σ² τ / n.
+- `mean_error`, `variance_error` (blocked jackknife), `combine` (independent seeds).
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+SOKAL_C = 5.0          # window constant (Sokal 1997; emcee's default)
+LONG_ENOUGH = 50.0     # n ≥ 50 τ: τ itself is then reliable (emcee's criterion)
+MIN_BLOCKS = 32        # blocking levels with fewer blocks are too noisy to use
+
+
+def autocorrelation(x: np.ndarray) -> np.ndarray:
+    """Normalised autocorrelation ρ(t), t = 0..n−1 (ρ(0) = 1), of a 1-D series, via FFT
+    (biased estimator: sums divided by n, as emcee)."""
+    x = np.asarray(x, float)
+    n = x.size
+    if n < 2:
+        return np.ones(max(n, 1))
+    y = x - x.mean()
+    size = 1 << (2 * n - 1).bit_length()
+    f = np.fft.rfft(y, size)
+    acf = np.fft.irfft(f * np.conj(f), size)[:n]
+    if acf[0] <= 0:                        # constant series
+        out = np.zeros(n)
+        out[0] = 1.0
+        return out
+    return acf / acf[0]
+
+
+@dataclass
+class Tau:
+    tau: float        # integrated autocorrelation time, samples
+    window: int       # Sokal window M
+    n: int            # samples
+    reliable: bool    # n ≥ 50 τ
+
+    def __float__(self) -> float:
+        return self.tau
+
+
+def integrated_time(x: np.ndarray, c: float = SOKAL_C) -> Tau:
+    """τ = 1 + 2 Σ_{t=1}^{M} ρ(t) with Sokal's window: the smallest M with M ≥ c τ(M).
+    Without such an M (series too short) the largest window is used; τ is floored at 1 when
+    the sum goes negative (anticorrelated noise is treated as independent: errors are not
+    understated)."""
+    x = np.asarray(x, float)
+    n = x.size
+    if n < 4:
+        return Tau(1.0, 0, n, False)
+    rho = autocorrelation(x)
+    taus = 2.0 * np.cumsum(rho) - 1.0          # τ(M) for M = 0..n−1
+    ok = np.arange(n) >= c * taus
+    m = int(np.argmax(ok)) if ok.any() else n - 1
+    tau = max(float(taus[m]), 1.0)
+    return Tau(tau, m, n, n >= LONG_ENOUGH * tau)
+
+
+@dataclass
+class Blocking:
+    levels: np.ndarray     # (K,) block sizes 1, 2, 4, ...
+    errors: np.ndarray     # (K,) error of the mean assuming independent blocks
+    error_errors: np.ndarray  # (K,) its own standard error, e/√(2(n_b − 1))
+    plateau: int           # index of the plateau level (−1: none found)
+    error: float           # error of the mean at the plateau (NaN: none)
+    tau: float             # implied τ = n error² / σ²
+
+
+def blocking(x: np.ndarray, min_blocks: int = MIN_BLOCKS) -> Blocking:
+    """Flyvbjerg–Petersen blocking: pairwise averaging, error of the mean at each level.
+    Plateau: the first level k after which no level j > k (with ≥ min_blocks blocks) exceeds
+    it significantly: e_j ≤ e_k + 2 δe_j for all j > k."""
+    x = np.asarray(x, float)
+    n0 = x.size
+    var0 = x.var(ddof=1) if n0 > 1 else 0.0
+    sizes, errs, derrs = [], [], []
+    y, b = x.copy(), 1
+    while y.size >= min_blocks:
+        nb = y.size
+        e = math.sqrt(y.var(ddof=1) / nb) if nb > 1 else 0.0
+        sizes.append(b)
+        errs.append(e)
+        derrs.append(e / math.sqrt(2.0 * (nb - 1)))
+        m = nb // 2
+        y = 0.5 * (y[0:2 * m:2] + y[1:2 * m:2])
+        b *= 2
+    errs_a, derrs_a = np.array(errs), np.array(derrs)
+    plateau = -1
+    for k in range(len(errs)):
+        later = range(k + 1, len(errs))
+        if all(errs_a[j] <= errs_a[k] + 2.0 * derrs_a[j] for j in later):
+            plateau = k
+            break
+    if plateau < 0 or var0 == 0:
+        err = float("nan") if plateau < 0 else 0.0
+        return Blocking(np.array(sizes), errs_a, derrs_a, plateau, err, float("nan"))
+    err = float(errs_a[plateau])
+    return Blocking(np.array(sizes), errs_a, derrs_a, plateau, err, n0 * err**2 / var0)
+
+
+@dataclass
+class Estimate:
+    value: float
+    error: float      # one standard error (68%)
+    tau: float        # integrated autocorrelation time used, samples
+    n: int            # samples
+    reliable: bool    # n ≥ 50 τ (τ well determined)
+
+
+def mean_error(x: np.ndarray) -> Estimate:
+    """Mean and its standard error √(σ² τ / n) with τ from `integrated_time`."""
+    x = np.asarray(x, float)
+    x = x[np.isfinite(x)]
+    n = x.size
+    if n == 0:
+        return Estimate(float("nan"), float("nan"), float("nan"), 0, False)
+    if n == 1:
+        return Estimate(float(x[0]), float("nan"), float("nan"), 1, False)
+    t = integrated_time(x)
+    return Estimate(float(x.mean()), math.sqrt(x.var(ddof=1) * t.tau / n), t.tau, n,
+                    t.reliable)
+
+
+def block_size(x: np.ndarray, c: float = SOKAL_C) -> int:
+    """Jackknife block length: c τ samples, τ the larger of the series' and its squares'."""
+    x = np.asarray(x, float)
+    t = max(integrated_time(x).tau, integrated_time((x - x.mean())**2).tau)
+    return max(1, int(math.ceil(c * t)))
+
+
+def jackknife(x: np.ndarray, func, block: int) -> tuple[float, float, int]:
+    """Blocked jackknife of func(series) -> float: (func(x), error, number of blocks K).
+    The series is cut to K·block samples (the tail dropped); each leave-one-block-out estimate
+    uses the others; error² = (K − 1)/K Σ (f_k − f̄)²."""
+    x = np.asarray(x, float)
+    k = x.size // block
+    if k < 2:
+        return float(func(x)), float("nan"), k
+    y = x[:k * block].reshape(k, block)
+    full = float(func(x))
+    loo = np.array([func(np.delete(y, i, axis=0).ravel()) for i in range(k)])
+    err = math.sqrt((k - 1) / k * np.sum((loo - loo.mean())**2))
+    return full, err, k
+
+
+def variance_error(x: np.ndarray, block: int | None = None) -> Estimate:
+    """Sample variance (ddof = 1) with a blocked-jackknife error (block: `block_size` unless
+    given). `tau` of the result is the block length used, `reliable` says K ≥ 10 blocks."""
+    x = np.asarray(x, float)
+    x = x[np.isfinite(x)]
+    if x.size < 4:
+        v = float(x.var(ddof=1)) if x.size > 1 else float("nan")
+        return Estimate(v, float("nan"), float("nan"), x.size, False)
+    b = block or block_size(x)
+    k = x.size // b
+    if k < 2:
+        return Estimate(float(x.var(ddof=1)), float("nan"), float(b), x.size, False)
+    # leave-one-block-out variances from block sums (O(K) instead of O(K n))
+    y = x[:k * b].reshape(k, b)
+    s1, s2 = y.sum(axis=1), (y**2).sum(axis=1)
+    m = (k - 1) * b
+    t1, t2 = s1.sum() - s1, s2.sum() - s2
+    loo = (t2 - t1**2 / m) / (m - 1)
+    err = math.sqrt((k - 1) / k * np.sum((loo - loo.mean())**2))
+    return Estimate(float(x.var(ddof=1)), err, float(b), x.size, k >= 10)
+
+
+def combine(values, errors, weights=None) -> tuple[float, float, float]:
+    """Independent estimates of one quantity (e.g. one per seed) combined: weighted mean,
+    its error, and χ²/dof of the estimates about it (≈ 1 when the errors are right; NaN for a
+    single estimate). Default weights 1/error²; pass weights (e.g. the sample counts) when the
+    errors are themselves noisy. Entries with a non-finite value are skipped."""
+    v = np.asarray(values, float)
+    e = np.asarray(errors, float)
+    keep = np.isfinite(v)
+    v, e = v[keep], e[keep]
+    if v.size == 0:
+        return float("nan"), float("nan"), float("nan")
+    if v.size == 1:
+        return float(v[0]), float(e[0]), float("nan")
+    if weights is None:
+        if not np.all(np.isfinite(e) & (e > 0)):
+            w = np.ones_like(v)
+        else:
+            w = 1.0 / e**2
+    else:
+        w = np.asarray(weights, float)[keep]
+    w = w / w.sum()
+    mean = float(np.sum(w * v))
+    err = float(math.sqrt(np.sum(w**2 * e**2))) if np.all(np.isfinite(e)) else float("nan")
+    chi2 = float(np.sum((v - mean)**2 / e**2) / (v.size - 1)) if np.all(e > 0) else float("nan")
+    return mean, err, chi2

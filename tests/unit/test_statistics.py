@@ -1,0 +1,116 @@
+"""Error bars of correlated series: AR(1) replicas with known τ and variance.
+
+AR(1): x_t = r x_{t−1} + ε_t, ε ~ N(0, 1): mean 0, variance 1/(1 − r²), integrated time
+τ = (1 + r)/(1 − r) (τ = 1 + 2 Σ ρ(t), ρ(t) = r^t). Coverage tolerances are binomial: with R
+replicas the fraction inside ±1 error has standard deviation √(p(1 − p)/R); we allow 3.5 of
+them (a false alarm about once in 2000 runs)."""
+import math
+
+import numpy as np
+import pytest
+from scipy.signal import lfilter
+
+from hpc_lfdem.analysis import statistics as st
+
+R_COEF = 0.8
+TAU = (1 + R_COEF) / (1 - R_COEF)            # 9
+VAR = 1 / (1 - R_COEF**2)
+P68 = math.erf(1 / math.sqrt(2))             # 0.6827
+
+
+def ar1(replicas, n, seed, r=R_COEF):
+    rng = np.random.default_rng(seed)
+    eps = rng.standard_normal((replicas, n))
+    eps[:, 0] *= math.sqrt(1 / (1 - r**2))   # start in the stationary distribution
+    return lfilter([1.0], [1.0, -r], eps, axis=1)
+
+
+def binomial_tol(p, replicas, k=3.5):
+    return k * math.sqrt(p * (1 - p) / replicas)
+
+
+def test_integrated_time_of_ar1_and_agrees_with_emcee():
+    from emcee.autocorr import integrated_time as emcee_tau
+    x = ar1(20, 50_000, 1)
+    taus = np.array([st.integrated_time(xi).tau for xi in x])
+    # relative error of a windowed τ estimate ≈ √(2(2M + 1)/n) (Sokal): M ≈ 5τ = 45 -> 4.3%
+    # per series; the mean of 20 has ~1%; 4% allows for the window's small bias too
+    assert abs(taus.mean() / TAU - 1) < 0.04
+    for xi, t in zip(x[:5], taus[:5]):
+        assert t == pytest.approx(float(emcee_tau(xi, quiet=True)[0]), rel=1e-9)
+    assert st.integrated_time(np.random.default_rng(2).standard_normal(10_000)).tau < 1.1
+
+
+def test_blocking_plateau_matches_integrated_time():
+    x = ar1(10, 2**16, 3)
+    for xi in x:
+        b = st.blocking(xi)
+        t = st.integrated_time(xi)
+        assert b.plateau > 0                          # correlated: error grows before it levels
+        # both are estimates of √(σ² τ / n); the plateau's own error δe sets the tolerance
+        e_tau = math.sqrt(xi.var(ddof=1) * t.tau / xi.size)
+        de = b.error_errors[b.plateau]
+        assert abs(b.error - e_tau) < 3 * de + 0.05 * e_tau
+
+
+def test_mean_error_covers_true_mean_at_68_percent():
+    reps, n = 1000, 20_000
+    x = ar1(reps, n, 4)
+    inside = naive = 0
+    for xi in x:
+        e = st.mean_error(xi)
+        inside += abs(e.value) < e.error
+        naive += abs(e.value) < math.sqrt(xi.var(ddof=1) / n)
+        assert e.reliable                            # n = 20000 ≫ 50 τ = 450
+    tol = binomial_tol(P68, reps)
+    assert abs(inside / reps - P68) < tol, inside / reps
+    # the test can tell: errors ignoring τ (τ = 9, √9 too small) cover only erf(1/(3√2)) ≈ 26%
+    assert naive / reps < P68 - 3 * tol
+
+
+def test_variance_error_covers_true_variance_at_68_percent():
+    reps, n = 600, 20_000
+    x = ar1(reps, n, 5)
+    inside = 0
+    blocks = []
+    for xi in x:
+        e = st.variance_error(xi)
+        inside += abs(e.value - VAR) < e.error
+        blocks.append(e.tau)
+        assert e.reliable
+    # the jackknife error has K − 1 ≈ 400 degrees of freedom: its t-distribution's 68% point
+    # differs from the normal one by < 0.1%, far inside the binomial tolerance
+    assert abs(inside / reps - P68) < binomial_tol(P68, reps), inside / reps
+    assert np.median(blocks) >= 5 * TAU * 0.8        # blocks ≈ 5τ long
+
+
+def test_jackknife_of_variance_equals_fast_variance_error():
+    x = ar1(1, 3000, 6)[0]
+    e = st.variance_error(x, block=50)
+    full, err, k = st.jackknife(x, lambda y: y.var(ddof=1), 50)
+    assert k == 60 and full == pytest.approx(e.value) and err == pytest.approx(e.error)
+
+
+def test_seeds_combined_cover_at_68_percent():
+    """Four independent seeds of 5000 samples: the combined mean's error covers as stated."""
+    reps, seeds, n = 500, 4, 5000
+    x = ar1(reps * seeds, n, 7).reshape(reps, seeds, n)
+    inside = 0
+    chi2 = []
+    for rep in x:
+        ests = [st.mean_error(s) for s in rep]
+        m, e, c = st.combine([q.value for q in ests], [q.error for q in ests],
+                             weights=[q.n for q in ests])
+        inside += abs(m) < e
+        chi2.append(c)
+    assert abs(inside / reps - P68) < binomial_tol(P68, reps)
+    # χ²/dof of 4 seeds has mean 1 and sd √(2/3) per replica: the mean of 500 is 1 ± 0.037;
+    # 0.15 is 4 of those (the estimated errors add a little spread of their own)
+    assert abs(np.mean(chi2) - 1) < 0.15
+
+
+def test_combine_single_and_empty():
+    assert st.combine([2.0], [0.5]) == (2.0, 0.5, pytest.approx(float("nan"), nan_ok=True))
+    m, e, _ = st.combine([1.0, 3.0], [1.0, 1.0])
+    assert m == 2.0 and e == pytest.approx(1 / math.sqrt(2))
+    assert math.isnan(st.combine([], [])[0])
