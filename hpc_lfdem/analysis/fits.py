@@ -1,0 +1,532 @@
+"""Fits of the critical behaviour: φ_c, exponents, scaling collapses, Wyart–Cates.
+
+Every fit returns a `Fit`: parameter values, one-standard-error errors and, where computed,
+68% bootstrap intervals (16th–84th percentiles). Errors from covariance use the data's errors
+as absolute (scipy's absolute_sigma=True), so they are right when the data errors are.
+
+- `chi_peak`: φ_c as the vertex of a weighted parabola through the points around the largest
+  χ_rig, CI by parametric bootstrap (data redrawn within their errors, the fit redone with its
+  own choice of the peak's neighbourhood).
+- `power_law`: y = A (s (x − x_c))^p, s = ±1 the side of the data, nonlinear least squares;
+  β from f_rig ∝ (φ − φ_c)^β (s = +1, p = β), γ from χ_rig ∝ |φ − φ_c|^−γ (p = −γ).
+- `size_exponent`: τ from P(n) ∝ n^−τ, weighted straight line in log–log on [n_min, n_max].
+- `collapse`: Houdayer–Hartmann quality S of a data collapse, minimised over the scaling
+  parameters; `finite_size_collapse` (m L^{β/ν}, χ L^{−γ/ν} against (T − T_c) L^{1/ν}) and
+  `field_collapse` (m h^{−β/Δ}, χ h^{γ/Δ} against (φ − φ_c) h^{−1/Δ}, Δ = β + γ, one field
+  h(μ) per friction coefficient, h of the first μ fixed to 1).
+- `extrapolate_phi_c`: φ_c(N) = φ_c∞ + a N^{−1/(2ν)} (2D: L ∝ √N, so N^{−1/(2ν)} = L^{−1/ν});
+  ν fixed (default 4/3, 2D percolation's, only as a default) or free.
+- `wyart_cates`: η_r = A (1 − φ/φ_J(σ))^−2, φ_J(σ) = f φ_J^μ + (1 − f) φ_J^0 with
+  f(σ) = exp(−σ*/σ) (the LF-DEM group's form), one fit over all (φ, σ) of one μ.
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import numba
+import numpy as np
+from scipy import optimize
+
+
+@dataclass
+class Fit:
+    """name: what was fitted; params / errors: dict name -> value / one standard error;
+    ci: dict name -> (lo, hi) 68% bootstrap interval where computed; quality: χ²/dof or S;
+    n: points used; extra: anything else (arrays, flags)."""
+    name: str
+    params: dict
+    errors: dict
+    ci: dict = field(default_factory=dict)
+    quality: float = float("nan")
+    n: int = 0
+    extra: dict = field(default_factory=dict)
+
+    def interval(self, key: str, k: float = 1.0) -> tuple[float, float]:
+        """value ± k errors (the bootstrap interval for k = 1 when there is one)."""
+        if k == 1.0 and key in self.ci:
+            return self.ci[key]
+        v, e = self.params[key], self.errors[key]
+        return v - k * e, v + k * e
+
+    def covers(self, key: str, truth: float, k: float = 1.0) -> bool:
+        lo, hi = self.interval(key, k)
+        return lo <= truth <= hi
+
+    def rows(self) -> list[dict]:
+        """One CSV row per parameter."""
+        out = []
+        for k, v in self.params.items():
+            lo, hi = self.ci.get(k, (float("nan"), float("nan")))
+            out.append(dict(fit=self.name, param=k, value=v, error=self.errors.get(k, np.nan),
+                            ci_lo=lo, ci_hi=hi, quality=self.quality, n=self.n))
+        return out
+
+
+def _errs(y, dy):
+    dy = np.asarray(dy, float) if dy is not None else np.ones_like(y)
+    bad = ~np.isfinite(dy) | (dy <= 0)
+    if bad.any():
+        fill = np.nanmedian(dy[~bad]) if (~bad).any() else 1.0
+        dy = np.where(bad, fill, dy)
+    return dy
+
+
+# ---------------------------------------------------------------- the χ peak
+
+def _vertex(x, y, dy, n_points):
+    k = int(np.argmax(y))
+    lo = max(0, min(k - n_points // 2, x.size - n_points))
+    sl = slice(lo, lo + n_points)
+    a, b, _ = np.polyfit(x[sl], y[sl], 2, w=1.0 / dy[sl])
+    if a >= 0:                      # no maximum: the data's own maximum
+        return float(x[k])
+    return float(np.clip(-b / (2 * a), x[sl][0], x[sl][-1]))
+
+
+def chi_peak(x, y, dy, n_points: int = 5, n_boot: int = 400, seed: int = 0) -> Fit:
+    """φ_c from the peak of χ_rig(φ): vertex of a parabola fitted (weights 1/dy) through the
+    n_points around the largest value. Bootstrap: y redrawn as y + dy·N(0, 1). x: (n,),
+    sorted or not; y, dy: (n,). The vertex is kept inside the points used."""
+    x, y = np.asarray(x, float), np.asarray(y, float)
+    order = np.argsort(x)
+    x, y = x[order], y[order]
+    dy = _errs(y, None if dy is None else np.asarray(dy, float)[order])
+    n_points = min(n_points, x.size)
+    if n_points < 3:
+        raise ValueError("chi_peak needs at least 3 points")
+    best = _vertex(x, y, dy, n_points)
+    rng = np.random.default_rng(seed)
+    boot = np.array([_vertex(x, y + dy * rng.standard_normal(y.size), dy, n_points)
+                     for _ in range(n_boot)])
+    lo, hi = np.percentile(boot, [15.865, 84.135])
+    return Fit("chi_peak", {"phi_c": best}, {"phi_c": float(np.std(boot))},
+               {"phi_c": (float(lo), float(hi))}, n=n_points, extra={"boot": boot})
+
+
+# ---------------------------------------------------------------- power laws
+
+def power_law(x, y, dy, side: int = +1, xc: float | None = None, p0=None,
+              n_boot: int = 0, seed: int = 0) -> Fit:
+    """y = A (side·(x − x_c))^p on points with side·(x − x_c) > 0. x_c free unless given.
+    p0: (A, p[, x_c]) start. Errors from the covariance; with n_boot > 0 also bootstrap
+    intervals (data redrawn within dy)."""
+    x, y = np.asarray(x, float), np.asarray(y, float)
+    dy = _errs(y, dy)
+    free_c = xc is None
+
+    def model(xx, a, p, c=xc):
+        u = side * (xx - c)
+        return a * np.power(np.where(u > 0, u, np.nan), p)
+
+    if p0 is None:
+        c0 = (x.min() - 0.05 * np.ptp(x) if side > 0 else x.max() + 0.05 * np.ptp(x)) \
+            if free_c else xc
+        p0 = (float(np.median(y)), 0.5 if side > 0 else -1.0, c0)
+    start = list(p0) if free_c else list(p0[:2])
+    if free_c:
+        bounds = ([-np.inf, -np.inf, -np.inf], [np.inf, np.inf, x.min()]) if side > 0 else \
+            ([-np.inf, -np.inf, x.max()], [np.inf, np.inf, np.inf])
+        start[2] = min(start[2], x.min() - 1e-9) if side > 0 else max(start[2], x.max() + 1e-9)
+    else:
+        keep = side * (x - xc) > 0
+        x, y, dy = x[keep], y[keep], dy[keep]
+        bounds = (-np.inf, np.inf)
+
+    def fit_once(yy):
+        def f(xx, *q):
+            out = model(xx, *q)
+            return np.where(np.isfinite(out), out, 1e30)
+        q, cov = optimize.curve_fit(f, x, yy, p0=start, sigma=dy, absolute_sigma=True,
+                                    bounds=bounds, maxfev=20000)
+        return q, cov
+
+    q, cov = fit_once(y)
+    names = ["A", "p", "x_c"][:len(q)]
+    res = (y - model(x, *q)) / dy
+    dof = max(x.size - len(q), 1)
+    fit = Fit("power_law", dict(zip(names, map(float, q))),
+              dict(zip(names, map(float, np.sqrt(np.diag(cov))))),
+              quality=float(np.nansum(res**2) / dof), n=int(x.size))
+    if n_boot:
+        rng = np.random.default_rng(seed)
+        qs = []
+        for _ in range(n_boot):
+            try:
+                qs.append(fit_once(y + dy * rng.standard_normal(y.size))[0])
+            except (RuntimeError, ValueError):
+                continue
+        qs = np.array(qs)
+        for k, nm in enumerate(names):
+            lo, hi = np.percentile(qs[:, k], [15.865, 84.135])
+            fit.ci[nm] = (float(lo), float(hi))
+    return fit
+
+
+def size_exponent(n, p, dp, n_min: float, n_max: float, edges=None) -> Fit:
+    """τ of P(n) ∝ n^−τ over bins with n_min ≤ n ≤ n_max and P > 0. With the integer bin
+    edges (as point.size_distribution gives), the model of a bin is the mean of c n^−τ over
+    its integers (exact for log bins, where the value at the geometric centre is biased);
+    without, a weighted straight line in log–log. Log errors dp/P."""
+    n, p, dp = (np.asarray(a, float) for a in (n, p, dp))
+    keep = (n >= n_min) & (n <= n_max) & (p > 0) & (dp > 0)
+    if keep.sum() < 3:
+        raise ValueError("size_exponent needs 3 bins with P > 0 in the range")
+    lx, ly, ls = np.log(n[keep]), np.log(p[keep]), dp[keep] / p[keep]
+    coef, cov = np.polyfit(lx, ly, 1, w=1.0 / ls, cov="unscaled")
+    q = np.array([-coef[0], coef[1]])
+    if edges is not None:
+        edges = np.asarray(edges, np.int64)
+        bins = [np.arange(edges[k], edges[k + 1], dtype=float) for k in np.flatnonzero(keep)]
+
+        def model(_, tau, logc):
+            return np.array([logc + np.log(np.mean(b ** -tau)) for b in bins])
+
+        q, cov = optimize.curve_fit(model, lx, ly, p0=q, sigma=ls, absolute_sigma=True)
+        res = (ly - model(lx, *q)) / ls
+    else:
+        cov = cov[::-1, ::-1] * np.array([[1, -1], [-1, 1]])
+        res = (ly - np.polyval(coef, lx)) / ls
+    return Fit("size_exponent", {"tau": float(q[0]), "log_c": float(q[1])},
+               {"tau": float(math.sqrt(cov[0, 0])), "log_c": float(math.sqrt(cov[1, 1]))},
+               quality=float(np.sum(res**2) / max(keep.sum() - 2, 1)), n=int(keep.sum()))
+
+
+def delta_exponent(beta: Fit, gamma: Fit, beta_key: str = "beta",
+                   gamma_key: str = "gamma") -> tuple[float, float]:
+    """Δ = β + γ with the errors added in quadrature (independent fits)."""
+    return (beta.params[beta_key] + gamma.params[gamma_key],
+            math.hypot(beta.errors[beta_key], gamma.errors[gamma_key]))
+
+
+# ---------------------------------------------------------------- collapse
+
+@numba.njit(cache=True)
+def _hh_sum(x, y, dy, start):
+    """Σ (y − Y)²/(dy² + dY²) and the number of terms, over curves k = start[k]..start[k+1]
+    (each sorted by x); see collapse_quality."""
+    n_sets = start.size - 1
+    total = 0.0
+    count = 0
+    for p in range(n_sets):
+        for i in range(start[p], start[p + 1]):
+            x0 = x[i]
+            K = Kx = Ky = Kxx = Kxy = 0.0
+            m = 0
+            for q in range(n_sets):
+                a, b = start[q], start[q + 1]
+                if q == p or b - a < 2 or x0 < x[a] or x0 >= x[b - 1]:
+                    continue
+                j = np.searchsorted(x[a:b], x0, side="right") + a   # x[j-1] <= x0 < x[j]
+                for k in (j - 1, j):
+                    w = 1.0 / (dy[k] * dy[k])
+                    K += w
+                    Kx += w * x[k]
+                    Ky += w * y[k]
+                    Kxx += w * x[k] * x[k]
+                    Kxy += w * x[k] * y[k]
+                    m += 1
+            if m < 2:
+                continue
+            det = K * Kxx - Kx * Kx
+            if det <= 1e-12 * K * Kxx:
+                continue
+            yfit = (Kxx * Ky - Kx * Kxy) / det + (K * Kxy - Kx * Ky) / det * x0
+            dy2 = (Kxx - 2.0 * x0 * Kx + x0 * x0 * K) / det
+            r = y[i] - yfit
+            total += r * r / (dy[i] * dy[i] + dy2)
+            count += 1
+    return total, count
+
+
+def collapse_quality(sets) -> tuple[float, int]:
+    """Houdayer–Hartmann quality of a collapse: sets is a list of (x, y, dy) arrays (one per
+    curve). For each point, the two points of every *other* curve bracketing its x are
+    gathered and a weighted straight line through them (weights 1/dy²) gives the master
+    curve Y and its error dY there; S = (1/N) Σ (y − Y)² / (dy² + dY²) over the N points
+    with neighbours on at least one other curve (≈ 1 for a collapse within the errors).
+    Returns (S, N); (inf, 0) without any overlap."""
+    xs, ys, ds, start = [], [], [], [0]
+    for x, y, dy in sets:
+        x, y, dy = (np.asarray(a, float) for a in (x, y, dy))
+        o = np.argsort(x)
+        xs.append(x[o])
+        ys.append(y[o])
+        ds.append(dy[o])
+        start.append(start[-1] + x.size)
+    if len(xs) < 2:
+        return float("inf"), 0
+    total, count = _hh_sum(np.concatenate(xs), np.concatenate(ys), np.concatenate(ds),
+                           np.array(start, np.int64))
+    return (total / count if count else float("inf")), int(count)
+
+
+def joint_quality(groups: dict) -> tuple[float, int]:
+    """S of several observables collapsed at once: groups maps an observable's name to its
+    list of (x, y, dy) curves; each is collapsed on its own and S is the mean over all points
+    (N·S summed). Returns (S, N); (inf, 0) when some observable has no overlap."""
+    tot, cnt = 0.0, 0
+    for sets in groups.values():
+        s, n = collapse_quality(sets)
+        if n == 0 or not np.isfinite(s):
+            return float("inf"), 0
+        tot += s * n
+        cnt += n
+    return (tot / cnt if cnt else float("inf")), cnt
+
+
+def _minimise(objective, p0, steps, restart: bool = True):
+    simplex = [np.asarray(p0, float)]
+    for k, s in enumerate(steps):
+        v = np.array(p0, float)
+        v[k] += s
+        simplex.append(v)
+    # S is O(1) and its noise-driven structure is much coarser than 1e-6
+    opts = dict(xatol=1e-6, fatol=1e-6, maxiter=20000, maxfev=20000)
+    best = optimize.minimize(objective, p0, method="Nelder-Mead",
+                             options=dict(initial_simplex=np.array(simplex), **opts))
+    if not restart:
+        return best.x
+    # one restart from the optimum escapes most of the simplex's premature stops
+    restart = [best.x] + [best.x + np.eye(len(p0))[k] * 0.2 * s for k, s in enumerate(steps)]
+    best = optimize.minimize(objective, best.x, method="Nelder-Mead",
+                             options=dict(initial_simplex=np.array(restart), **opts))
+    return best.x
+
+
+def collapse(make_groups, p0, steps, names, data=None, n_boot: int = 0, resample=None,
+             seed: int = 0) -> Fit:
+    """Minimise S = joint_quality(make_groups(params, data)) over params (Nelder–Mead from
+    p0, or from each row of a 2-D p0 keeping the lowest S; initial steps `steps`). make_groups(params, data) -> {observable: [(x, y, dy), ...]}.
+    Errors: with n_boot > 0 (the default of the wrappers), the standard deviation of the
+    parameters over n_boot parametric-bootstrap collapses (resample(data, rng) redraws the
+    data within their errors; each collapse starts at the optimum), and their 16–84%
+    intervals in `ci`. With n_boot = 0, from the curvature of N·S at the minimum (N·S read
+    as a χ², Δχ² = 1, scaled by √S_min when S_min > 1); S is not a χ² (every point is both
+    datum and neighbour, and the bracketing neighbours change with the parameters), and on
+    the 2D Ising test these errors came out ~10× smaller than the bootstrap's: use them only
+    as a rough guide. The curvature errors stay in extra['curvature']."""
+    def objective_on(d):
+        def f(p):
+            s, n = joint_quality(make_groups(p, d))
+            return s if np.isfinite(s) and n > 0 else 1e30
+        return f
+
+    objective = objective_on(data)
+    starts = np.atleast_2d(np.asarray(p0, float))      # several starts: the best S wins
+    best = min((_minimise(objective, q, steps) for q in starts), key=objective)
+    s_min, n = joint_quality(make_groups(best, data))
+    k = len(best)
+    h = np.array([max(abs(s) * 0.05, 1e-6) for s in steps])
+    chi2 = lambda p: n * objective(p)                     # noqa: E731
+    f0 = chi2(best)
+    H = np.empty((k, k))
+    for a in range(k):
+        ea = np.eye(k)[a] * h[a]
+        H[a, a] = (chi2(best + ea) - 2 * f0 + chi2(best - ea)) / h[a]**2
+        for b in range(a + 1, k):
+            eb = np.eye(k)[b] * h[b]
+            H[a, b] = H[b, a] = (chi2(best + ea + eb) - chi2(best + ea - eb)
+                                 - chi2(best - ea + eb) + chi2(best - ea - eb)) / (4 * h[a] * h[b])
+    scale = max(s_min, 1.0)
+    try:
+        cov = 2.0 * np.linalg.inv(H) * scale
+        err = np.sqrt(np.clip(np.diag(cov), 0, None))
+    except np.linalg.LinAlgError:
+        cov, err = np.full((k, k), np.nan), np.full(k, np.nan)
+    fit = Fit("collapse", dict(zip(names, map(float, best))), dict(zip(names, map(float, err))),
+              quality=float(s_min), n=int(n), extra={"cov": cov})
+    if n_boot and resample is not None:
+        rng = np.random.default_rng(seed)
+        # full initial steps and a restart: a small simplex at the optimum would stay near
+        # it and understate the spread
+        boots = np.array([_minimise(objective_on(resample(data, rng)), best, steps)
+                          for _ in range(n_boot)])
+        fit.extra["curvature"] = dict(fit.errors)
+        for j, nm in enumerate(names):
+            lo, hi = np.percentile(boots[:, j], [15.865, 84.135])
+            fit.ci[nm] = (float(lo), float(hi))
+            fit.errors[nm] = float(np.std(boots[:, j], ddof=1))
+        fit.extra["boot"] = boots
+    return fit
+
+
+def _redraw(data, rng):
+    """Data sets with m and χ redrawn within their errors (parametric bootstrap)."""
+    out = []
+    for d in data:
+        e = dict(d)
+        for key in ("m", "chi"):
+            if d.get(key) is not None:
+                e[key] = d[key] + d[key + "_err"] * rng.standard_normal(d[key].size)
+        out.append(e)
+    return out
+
+
+def finite_size_collapse(data, p0, steps=None, n_boot: int = 16, seed: int = 0,
+                         use=("m", "chi"), systematic: bool = True) -> Fit:
+    """Collapse of m L^{β/ν} and χ L^{−γ/ν} against (T − T_c) L^{1/ν}, jointly (shared T_c
+    and ν). data: list of dicts with L, T (n,), m, m_err, chi, chi_err (n,); p0: (T_c, ν,
+    β/ν, γ/ν). Params T_c, nu, beta_nu, gamma_nu; β = β/ν·ν and γ = γ/ν·ν are added with
+    errors propagated through the covariance (and bootstrap intervals when n_boot > 0).
+    systematic (≥ 5 points per size): the collapse is redone on a narrower window (the
+    lowest and highest temperature of every size left out) and the change of each parameter
+    is added in quadrature to its error (corrections to scaling grow away from T_c); the
+    statistical errors alone stay in extra['statistical'], the narrow fit in
+    extra['narrow']."""
+    def make_groups(p, d):
+        tc, nu, bn, gn = p
+        if nu <= 0.05:
+            return {}
+        out = {k: [] for k in use}
+        for e in d:
+            x = (e["T"] - tc) * e["L"] ** (1.0 / nu)
+            if "m" in use:
+                out["m"].append((x, e["m"] * e["L"] ** bn, e["m_err"] * e["L"] ** bn))
+            if "chi" in use:
+                out["chi"].append((x, e["chi"] * e["L"] ** -gn, e["chi_err"] * e["L"] ** -gn))
+        return out
+
+    steps = steps or [0.02, 0.1, 0.02, 0.1]
+    names = ["T_c", "nu", "beta_nu", "gamma_nu"]
+    fit = collapse(make_groups, p0, steps, names, data, n_boot, _redraw, seed)
+    _derived(fit, "beta", "beta_nu", "nu")
+    _derived(fit, "gamma", "gamma_nu", "nu")
+    fit.name = "finite_size_collapse"
+    fit.extra["make_groups"] = make_groups
+    if systematic and min(d["T"].size for d in data) >= 5:
+        rest = [_trim(d) for d in data]
+        alt = collapse(make_groups, [fit.params[k] for k in names], steps, names, rest,
+                       n_boot=0)
+        _derived(alt, "beta", "beta_nu", "nu")
+        _derived(alt, "gamma", "gamma_nu", "nu")
+        fit.extra["narrow"] = alt
+        fit.extra["statistical"] = dict(fit.errors)
+        for k in fit.params:
+            d = abs(alt.params[k] - fit.params[k])
+            fit.errors[k] = float(math.hypot(fit.errors[k], d))
+    return fit
+
+
+def _trim(d: dict) -> dict:
+    """A data set without its lowest and highest temperature (or φ)."""
+    key = "T" if "T" in d else "phi"
+    o = np.argsort(d[key])[1:-1]
+    return {k: (v[o] if isinstance(v, np.ndarray) and v.shape == d[key].shape else v)
+            for k, v in d.items()}
+
+
+def _derived(fit: Fit, name: str, a: str, b: str) -> None:
+    """fit.params[name] = params[a]·params[b] with the covariance's error (and bootstrap)."""
+    keys = list(fit.params)
+    ia, ib = keys.index(a), keys.index(b)
+    va, vb = fit.params[a], fit.params[b]
+    cov = fit.extra.get("cov")
+    cov_n = cov.shape[0] if cov is not None else len(keys)
+    g = np.zeros(cov_n)
+    g[ia], g[ib] = vb, va
+    fit.params[name] = va * vb
+    fit.errors[name] = float(math.sqrt(max(g @ cov @ g, 0))) if cov is not None and \
+        np.all(np.isfinite(cov)) else float("nan")
+    if "boot" in fit.extra:
+        b_ = fit.extra["boot"][:, ia] * fit.extra["boot"][:, ib]
+        lo, hi = np.percentile(b_, [15.865, 84.135])
+        fit.ci[name] = (float(lo), float(hi))
+        fit.errors[name] = float(np.std(b_, ddof=1))
+
+
+def field_collapse(data, p0, steps=None, n_boot: int = 16, seed: int = 0) -> Fit:
+    """Field-scaling collapse over friction: m h^{−β/Δ} and χ h^{γ/Δ} against
+    (φ − φ_c) h^{−1/Δ}, Δ = β + γ, jointly. data: list of dicts (one per μ, the first is the
+    reference with h = 1) with phi, m, m_err, chi, chi_err (n,) arrays; p0: (φ_c, β, γ,
+    log h_1, log h_2, ...). Params phi_c, beta, gamma, log_h1..; Δ added with its error."""
+    k = len(data)
+
+    def make_groups(p, d):
+        pc, beta, gamma = p[:3]
+        delta = beta + gamma
+        if delta <= 0.05:
+            return {}
+        logh = np.concatenate([[0.0], p[3:]])
+        out = {"m": [], "chi": []}
+        for e, lh in zip(d, logh):
+            h = math.exp(lh)
+            x = (e["phi"] - pc) * h ** (-1.0 / delta)
+            ym = h ** (-beta / delta)
+            out["m"].append((x, e["m"] * ym, e["m_err"] * ym))
+            if e.get("chi") is not None:
+                yc = h ** (gamma / delta)
+                out["chi"].append((x, e["chi"] * yc, e["chi_err"] * yc))
+        return {k: v for k, v in out.items() if v}
+
+    names = ["phi_c", "beta", "gamma"] + [f"log_h{j}" for j in range(1, k)]
+    steps = steps or [0.005, 0.05, 0.2] + [0.3] * (k - 1)
+    fit = collapse(make_groups, p0, steps, names, data, n_boot, _redraw, seed)
+    fit.extra["make_groups"] = make_groups
+    cov = fit.extra["cov"]
+    fit.params["Delta"] = fit.params["beta"] + fit.params["gamma"]
+    fit.errors["Delta"] = float(math.sqrt(max(cov[1, 1] + cov[2, 2] + 2 * cov[1, 2], 0))) \
+        if np.all(np.isfinite(cov[1:3, 1:3])) else float("nan")
+    fit.name = "field_collapse"
+    return fit
+
+
+# ---------------------------------------------------------------- φ_c(N), Wyart–Cates
+
+def extrapolate_phi_c(n, phi_c, err, nu: float | None = 4.0 / 3.0) -> Fit:
+    """φ_c(N) = φ_c∞ + a N^{−1/(2ν)}. ν fixed (a weighted straight line in N^{−1/(2ν)}) or
+    free (nu=None: three-parameter nonlinear fit, needs ≥ 4 sizes)."""
+    n, y, e = (np.asarray(a, float) for a in (n, phi_c, err))
+    e = _errs(y, e)
+    if nu is not None:
+        u = n ** (-1.0 / (2 * nu))
+        coef, cov = np.polyfit(u, y, 1, w=1 / e, cov="unscaled")
+        res = (y - np.polyval(coef, u)) / e
+        return Fit("phi_c_extrapolation", {"phi_c_inf": float(coef[1]), "a": float(coef[0]),
+                                           "nu": nu},
+                   {"phi_c_inf": float(math.sqrt(cov[1, 1])), "a": float(math.sqrt(cov[0, 0])),
+                    "nu": 0.0}, quality=float(np.sum(res**2) / max(n.size - 2, 1)), n=n.size)
+    f = lambda nn, c, a, v: c + a * nn ** (-1.0 / (2 * v))            # noqa: E731
+    q, cov = optimize.curve_fit(f, n, y, p0=(y[-1], 0.0, 1.0), sigma=e, absolute_sigma=True,
+                                bounds=([-np.inf, -np.inf, 0.1], [np.inf, np.inf, 10]))
+    res = (y - f(n, *q)) / e
+    return Fit("phi_c_extrapolation", dict(zip(("phi_c_inf", "a", "nu"), map(float, q))),
+               dict(zip(("phi_c_inf", "a", "nu"), map(float, np.sqrt(np.diag(cov))))),
+               quality=float(np.sum(res**2) / max(n.size - 3, 1)), n=n.size)
+
+
+def wc_phi_j(stress, phi_mu, phi_0, sigma_star):
+    """φ_J(σ) = f φ_J^μ + (1 − f) φ_J^0, f = exp(−σ*/σ)."""
+    f = np.exp(-sigma_star / np.asarray(stress, float))
+    return f * phi_mu + (1 - f) * phi_0
+
+
+def wc_viscosity(phi, stress, a, phi_mu, phi_0, sigma_star):
+    """η_r = A (1 − φ/φ_J(σ))^−2 (inf where φ ≥ φ_J)."""
+    u = 1.0 - np.asarray(phi, float) / wc_phi_j(stress, phi_mu, phi_0, sigma_star)
+    return np.where(u > 0, a / np.where(u > 0, u, 1.0)**2, np.inf)
+
+
+def wyart_cates(phi, stress, eta, eta_err, p0=None) -> Fit:
+    """Fit of the Wyart–Cates form to η_r(φ, σ) of one μ, in log η (weights η/δη); points
+    with a non-finite η (jammed) are left out. Params A, phi_J_mu, phi_J_0, sigma_star."""
+    phi, stress, eta = (np.asarray(a, float) for a in (phi, stress, eta))
+    keep = np.isfinite(eta) & (eta > 0)
+    phi, stress, eta = phi[keep], stress[keep], eta[keep]
+    le = _errs(eta, np.asarray(eta_err, float)[keep]) / eta
+    if p0 is None:
+        p0 = (1.0, phi.max() + 0.01, min(phi.max() + 0.05, 0.89), float(np.median(stress)))
+
+    def f(x, a, pm, p0_, ss):
+        v = wc_viscosity(x[0], x[1], a, pm, p0_, ss)
+        return np.log(np.where(np.isfinite(v), v, 1e30))
+
+    q, cov = optimize.curve_fit(f, np.vstack([phi, stress]), np.log(eta), p0=p0, sigma=le,
+                                absolute_sigma=True,
+                                bounds=([1e-6, phi.max() * 0 + 0.3, 0.3, 1e-6],
+                                        [1e6, 1.0, 1.0, 1e6]), maxfev=20000)
+    res = (np.log(eta) - f(np.vstack([phi, stress]), *q)) / le
+    names = ("A", "phi_J_mu", "phi_J_0", "sigma_star")
+    return Fit("wyart_cates", dict(zip(names, map(float, q))),
+               dict(zip(names, map(float, np.sqrt(np.diag(cov))))),
+               quality=float(np.sum(res**2) / max(phi.size - 4, 1)), n=int(phi.size))

@@ -1,0 +1,82 @@
+"""2D Ising model (square lattice, periodic, J = 1, k_B = 1) by Wolff cluster Monte Carlo:
+a system with known exponents (β = 1/8, γ = 7/4, ν = 1, T_c = 2/ln(1 + √2)) on which the
+collapse code of fits.py is checked."""
+from __future__ import annotations
+
+import math
+
+import numba
+import numpy as np
+
+T_C = 2.0 / math.log(1.0 + math.sqrt(2.0))
+BETA, GAMMA, NU = 0.125, 1.75, 1.0
+
+
+@numba.njit(cache=True)
+def _wolff(spins, temperature, n_therm, n_meas, seed):
+    np.random.seed(seed)
+    L = spins.shape[0]
+    n = L * L
+    p_add = 1.0 - math.exp(-2.0 / temperature)
+    stack = np.empty(n, np.int64)
+    m = np.empty(n_meas)
+    flat = spins.ravel()
+    total = 0
+    for k in range(n):
+        total += flat[k]
+    for it in range(n_therm + n_meas):
+        s0 = np.random.randint(n)
+        sign = flat[s0]
+        flat[s0] = -sign
+        stack[0] = s0
+        top = 1
+        size = 1
+        while top > 0:
+            top -= 1
+            s = stack[top]
+            x, y = s % L, s // L
+            for d in range(4):
+                if d == 0:
+                    nb = (x + 1) % L + y * L
+                elif d == 1:
+                    nb = (x - 1 + L) % L + y * L
+                elif d == 2:
+                    nb = x + ((y + 1) % L) * L
+                else:
+                    nb = x + ((y - 1 + L) % L) * L
+                if flat[nb] == sign and np.random.random() < p_add:
+                    flat[nb] = -sign
+                    stack[top] = nb
+                    top += 1
+                    size += 1
+        total -= 2 * sign * size
+        if it >= n_therm:
+            m[it - n_therm] = abs(total) / n
+    return m
+
+
+def magnetisation_series(L: int, temperature: float, n_meas: int, n_therm: int = 1000,
+                         seed: int = 0) -> np.ndarray:
+    """|M|/N after each of n_meas Wolff cluster flips (after n_therm flips from all up):
+    (n_meas,) float64."""
+    spins = np.ones((L, L), np.int64)
+    return _wolff(spins, float(temperature), int(n_therm), int(n_meas), int(seed))
+
+
+def measure(L: int, temperatures, n_meas: int, seed: int = 0, connected: bool = True) -> dict:
+    """m = ⟨|M|/N⟩ and χ = N (⟨m²⟩ − ⟨|m|⟩²)/T (connected; else N ⟨m²⟩/T) at each
+    temperature, with errors (statistics.mean_error, variance_error). Returns dict L, T, m,
+    m_err, chi, chi_err."""
+    from hpc_lfdem.analysis import statistics as st
+    out = {k: [] for k in ("m", "m_err", "chi", "chi_err")}
+    for k, t in enumerate(temperatures):
+        s = magnetisation_series(L, t, n_meas, seed=seed * 1000 + k + 1)
+        e = st.mean_error(s)
+        v = st.variance_error(s) if connected else st.mean_error(s**2)
+        out["m"].append(e.value)
+        out["m_err"].append(e.error)
+        out["chi"].append(L * L * v.value / t)
+        out["chi_err"].append(L * L * v.error / t)
+    res = {k: np.array(v) for k, v in out.items()}
+    res.update(L=L, T=np.asarray(temperatures, float))
+    return res

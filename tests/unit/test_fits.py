@@ -1,0 +1,190 @@
+"""Fits with known answers: synthetic data with known φ_c, β, γ, τ and noise, and the 2D
+Ising model (Wolff Monte Carlo), whose exponents are exact.
+
+"Within the interval" is ± 2 stated errors (95% for Gaussian errors) unless a coverage over
+many replicas is tested; coverage tolerances are binomial (3.5 standard deviations)."""
+import math
+
+import numpy as np
+import pytest
+
+from hpc_lfdem.analysis import fits
+
+P68 = math.erf(1 / math.sqrt(2))
+
+
+def binomial_tol(p, n, k=3.5):
+    return k * math.sqrt(p * (1 - p) / n)
+
+
+def test_power_law_beta_errors_cover_at_68_percent():
+    """f = A (φ − φ_c)^β with 2% noise: over 300 replicas the covariance errors of β and φ_c
+    cover the truth at 68% (binomial tolerance)."""
+    rng = np.random.default_rng(1)
+    phi = np.linspace(0.772, 0.80, 12)
+    truth = dict(A=3.0, p=0.4, x_c=0.77)
+    clean = truth["A"] * (phi - truth["x_c"]) ** truth["p"]
+    reps, hit_b, hit_c = 300, 0, 0
+    for _ in range(reps):
+        err = 0.02 * clean
+        f = fits.power_law(phi, clean + err * rng.standard_normal(phi.size), err,
+                           p0=(2.0, 0.5, 0.765))
+        hit_b += f.covers("p", truth["p"])
+        hit_c += f.covers("x_c", truth["x_c"])
+    tol = binomial_tol(P68, reps)
+    assert abs(hit_b / reps - P68) < tol and abs(hit_c / reps - P68) < tol, (hit_b, hit_c)
+
+
+def test_gamma_from_chi_below_phi_c_and_bootstrap():
+    rng = np.random.default_rng(2)
+    phi = np.linspace(0.74, 0.775, 10)
+    clean = 0.05 * (0.78 - phi) ** -1.2
+    err = 0.03 * clean
+    f = fits.power_law(phi, clean + err * rng.standard_normal(phi.size), err, side=-1,
+                       p0=(0.1, -1.0, 0.785), n_boot=200)
+    assert f.covers("p", -1.2, k=2) and f.covers("x_c", 0.78, k=2)
+    lo, hi = f.ci["p"]
+    assert lo < f.params["p"] < hi
+    # bootstrap and covariance widths agree for this well-determined fit (to 30%: 200
+    # bootstrap samples give the width to ~5%, the rest is the fit's nonlinearity)
+    assert (hi - lo) / 2 == pytest.approx(f.errors["p"], rel=0.3)
+    # γ with φ_c fixed at the truth: a two-parameter fit
+    g = fits.power_law(phi, clean + err * rng.standard_normal(phi.size), err, side=-1,
+                       xc=0.78, p0=(0.1, -1.0))
+    assert g.covers("p", -1.2, k=2) and g.errors["p"] < f.errors["p"]
+
+
+def test_chi_peak_recovers_phi_c():
+    """A symmetric peak χ = 1/((φ − φ_c)² + w²) with 3% noise, φ_c = 0.7812 between grid
+    points: over 100 replicas the bootstrap interval covers it at 68%."""
+    rng = np.random.default_rng(3)
+    phi = np.linspace(0.76, 0.80, 17)
+    clean = 1.0 / ((phi - 0.7812) ** 2 + 0.006 ** 2)
+    reps, hit = 100, 0
+    for k in range(reps):
+        err = 0.03 * clean
+        f = fits.chi_peak(phi, clean + err * rng.standard_normal(phi.size), err, n_points=5,
+                          n_boot=200, seed=k)
+        hit += f.covers("phi_c", 0.7812)
+    # the parabola is a model of the peak: its bias (a few 1e-4 here) widens the tolerance
+    # to 4.5 binomial sd on the low side only
+    assert P68 - 1.3 * binomial_tol(P68, reps) < hit / reps < P68 + binomial_tol(P68, reps)
+
+
+def test_tau_from_power_law_sizes():
+    rng = np.random.default_rng(4)
+    from hpc_lfdem.analysis.point import size_distribution
+    n = np.arange(3, 2001)
+    p = n ** -2.1
+    sizes = rng.choice(n, size=200_000, p=p / p.sum())
+    c, pn, dp, edges = size_distribution(sizes, 2000, per_decade=6)
+    f = fits.size_exponent(c, pn, dp, 5, 1000, edges=edges)
+    assert f.covers("tau", 2.1, k=2), (f.params, f.errors)
+    assert not f.covers("tau", 2.0, k=2)       # the test can tell 2.0 from 2.1
+
+
+def test_phi_c_extrapolation():
+    rng = np.random.default_rng(5)
+    n = np.array([750, 1000, 2000, 4000, 8000])
+    err = np.full(n.size, 5e-4)
+    y = 0.785 - 0.2 * n ** (-1 / (2 * 4 / 3)) + err * rng.standard_normal(n.size)
+    f = fits.extrapolate_phi_c(n, y, err)
+    assert f.covers("phi_c_inf", 0.785, k=2) and f.covers("a", -0.2, k=2)
+
+
+def test_wyart_cates_recovers_jamming_points():
+    rng = np.random.default_rng(6)
+    phi = np.repeat([0.70, 0.72, 0.74, 0.76], 4)
+    stress = np.tile([0.5, 2.0, 10.0, 100.0], 4)
+    truth = (2.0, 0.78, 0.84, 3.0)
+    eta = fits.wc_viscosity(phi, stress, *truth)
+    err = 0.03 * eta
+    f = fits.wyart_cates(phi, stress, eta + err * rng.standard_normal(eta.size), err,
+                         p0=(1.0, 0.77, 0.85, 1.0))
+    for k, v in zip(("A", "phi_J_mu", "phi_J_0", "sigma_star"), truth):
+        assert f.covers(k, v, k=2), (k, f.params[k], f.errors[k])
+
+
+def test_collapse_quality_is_one_for_noise_about_a_master_curve():
+    """Three curves sampling one line with unit errors: S ≈ 1 (its sd ~ √(2/N)), and a
+    misaligned set gives S ≫ 1."""
+    rng = np.random.default_rng(7)
+    values = []
+    for _ in range(20):
+        sets = []
+        for shift in (0.0, 0.013, 0.037):
+            x = np.linspace(0, 10, 200) + shift
+            sets.append((x, 2 * x + rng.standard_normal(x.size), np.ones(x.size)))
+        s, n = fits.collapse_quality(sets)
+        values.append(s)
+        assert n == pytest.approx(600, abs=6)    # all but the end points have neighbours
+    # one S has sd ≈ 0.07 (measured over 50 replicas); the mean of 20: 0.016, ×3.5 = 0.06
+    assert abs(np.mean(values) - 1) < 0.06
+    bad = sets[:2] + [(sets[2][0], sets[2][1] + 5, sets[2][2])]
+    assert fits.collapse_quality(bad)[0] > 5
+
+
+def _field_data(rng, noise=0.02, points=25):
+    """m = h^{β/Δ} G(x), χ = h^{−γ/Δ} K(x), x = (φ − φ_c) h^{−1/Δ}; β = 0.3, γ = 1.4."""
+    beta, gamma, pc = 0.3, 1.4, 0.78
+    delta = beta + gamma
+    data = []
+    for h in (1.0, 0.3, 0.1):
+        a = h ** (1 / delta)
+        phi = pc + a * np.linspace(-2, 2, points)
+        x = (phi - pc) / a
+        m = h ** (beta / delta) * (0.5 * (x + np.sqrt(x**2 + 1))) ** 0.8
+        chi = h ** (-gamma / delta) / (1 + x**2)
+        data.append(dict(phi=phi, m=m * (1 + noise * rng.standard_normal(x.size)),
+                         m_err=noise * m, chi=chi * (1 + noise * rng.standard_normal(x.size)),
+                         chi_err=noise * chi))
+    return data, (pc, beta, gamma, math.log(0.3), math.log(0.1))
+
+
+def test_field_collapse_recovers_synthetic_exponents():
+    rng = np.random.default_rng(8)
+    data, truth = _field_data(rng)
+    f = fits.field_collapse(data, p0=(0.775, 0.4, 1.2, -1.0, -2.0), n_boot=12)
+    for k, v in zip(("phi_c", "beta", "gamma"), truth):
+        assert f.covers(k, v, k=2), (k, f.params[k], f.errors[k])
+    assert f.params["Delta"] == pytest.approx(f.params["beta"] + f.params["gamma"])
+    assert f.quality < 2                      # S ≈ 1 at a collapse within the errors
+    # the test can fail: fixing γ wrong leaves a poor collapse
+    groups = f.extra["make_groups"]([truth[0], truth[1], 2.0, *truth[3:]], data)
+    assert fits.joint_quality(groups)[0] > 3 * f.quality
+
+
+# starting points away from the truth (T_c ≈ 2.269, ν = 1, β/ν = 1/8, γ/ν = 7/4)
+STARTS = [(2.25, 0.8, 0.2, 1.5), (2.29, 1.3, 0.1, 2.0), (2.27, 1.0, 0.3, 1.2)]
+
+
+def _ising(n_meas, sizes, seed=0):
+    from hpc_lfdem.analysis import ising
+    data = []
+    for L in sizes:
+        T = ising.T_C + np.linspace(-1.5, 1.5, 9) / L     # |T − T_c| L^{1/ν} ≤ 1.5
+        data.append(ising.measure(L, T, n_meas, seed=seed + L, connected=False))
+    return data
+
+
+def _check_ising(f):
+    from hpc_lfdem.analysis import ising
+    for key, truth in (("T_c", ising.T_C), ("beta", ising.BETA), ("gamma", ising.GAMMA),
+                       ("nu", ising.NU)):
+        assert f.covers(key, truth, k=2), (key, f.params[key], f.errors[key])
+    # the intervals exclude mean-field exponents (β = 1/2, γ = 1): the test can fail
+    assert not f.covers("beta", 0.5, k=2) and not f.covers("gamma", 1.0, k=2)
+
+
+def test_ising_finite_size_collapse_recovers_exponents():
+    """L = 16, 24, 32, 9 temperatures each, 8000 Wolff flips per temperature (~10 s)."""
+    data = _ising(8000, (16, 24, 32))
+    f = fits.finite_size_collapse(data, p0=STARTS, n_boot=12)
+    _check_ising(f)
+
+
+@pytest.mark.slow
+def test_ising_finite_size_collapse_more_statistics():
+    data = _ising(100_000, (16, 24, 32, 48), seed=100)
+    f = fits.finite_size_collapse(data, p0=STARTS, n_boot=40)
+    _check_ising(f)
