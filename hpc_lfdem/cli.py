@@ -7,7 +7,7 @@ import sys
 
 
 def build_parser() -> argparse.ArgumentParser:
-    from hpc_lfdem import run_cli
+    from hpc_lfdem import run_cli, study
     from hpc_lfdem.rigidity import cli as rigidity_cli
 
     parser = argparse.ArgumentParser(
@@ -18,6 +18,7 @@ def build_parser() -> argparse.ArgumentParser:
     sub.required = True
     run_cli.add_parser(sub)
     rigidity_cli.add_parser(sub)
+    study.add_parser(sub)
     return parser
 
 

@@ -1,0 +1,468 @@
+"""Studies: a grid of state points (φ, σ, μ, N, seed) run, analysed and plotted.
+
+A study file (TOML):
+
+    [study]
+    name = "demo"
+    base_scene = "demo_base.toml"   # relative to the study file ("" : the built-in default)
+    transient = 0.5                 # strain discarded at the start of every run
+    sample = 1.5                    # strain sampled after it (run.strain = transient + sample)
+    ranks = 1                       # MPI ranks per point
+    max_steps = 0                   # cap per run (0: none); a run stopped by it short of its
+                                    # strain with η > jammed_viscosity is recorded as jammed
+    jammed_viscosity = 1e5          # η/η0
+    timeout = 0                     # wall seconds per point (0: none), then as max_steps
+    [[grid]]                        # one or more sub-grids; the points are the union of
+    phi = [0.76, 0.78]              # the products of their lists
+    stress = [100.0]
+    mu = [1.0]
+    N = [500]
+    seed = [1]
+
+A workspace DIR holds study.toml and base_scene.toml (copies), points.txt (line k: the
+point of array task k) and points/NAME/ per point (NAME from the parameters, e.g.
+N500_phi0.7800_s100_mu1_seed1) with point.json (its parameters), run.h5, log.txt and
+state.json (what the runner found: finished, jammed, failed). analysis/ and figures/ are
+written by `analyze` and `figures`.
+"""
+from __future__ import annotations
+
+import csv
+import itertools
+import json
+import os
+import shutil
+import subprocess
+import sys
+import time
+import tomllib
+from concurrent.futures import ThreadPoolExecutor
+from dataclasses import asdict, dataclass
+
+import numpy as np
+
+# Cost model (README "Performance"): about 145 s per strain unit at N = 2000 on one core,
+# growing as N^1.13 (the per-step cost of N ≥ 1000; steps per strain taken as independent
+# of N and φ, which is the assumption). Used only for the estimates printed by init/status.
+SECONDS_PER_STRAIN_N2000 = 145.0
+COST_EXPONENT = 1.13
+
+STUDY_DEFAULTS = dict(name="study", base_scene="", transient=1.0, sample=2.0, ranks=1,
+                      max_steps=0, jammed_viscosity=1e5, timeout=0.0)
+GRID_KEYS = ("phi", "stress", "mu", "N", "seed")
+
+
+@dataclass(frozen=True)
+class Point:
+    N: int
+    phi: float
+    stress: float
+    mu: float
+    seed: int
+
+    @property
+    def name(self) -> str:
+        return f"N{self.N}_phi{self.phi:.4f}_s{self.stress:g}_mu{self.mu:g}_seed{self.seed}"
+
+    @property
+    def group(self) -> tuple:
+        """The state point without the seed (seeds of one group are combined)."""
+        return (self.N, self.phi, self.stress, self.mu)
+
+    def overrides(self, strain: float, max_steps: int = 0) -> list[str]:
+        out = [f"particles.N={self.N}", f"particles.phi={self.phi!r}",
+               f"flow.stress={self.stress!r}", f"contact.mu={self.mu!r}",
+               f"particles.seed={self.seed}", f"run.strain={strain!r}"]
+        if max_steps:
+            out.append(f"run.max_steps={max_steps}")
+        return out
+
+
+def core_hours(points, strain: float) -> float:
+    """Estimated core-hours of running every point for `strain` (cost model above)."""
+    return sum(SECONDS_PER_STRAIN_N2000 * (p.N / 2000.0) ** COST_EXPONENT * strain
+               for p in points) / 3600.0
+
+
+# ---------------------------------------------------------------- the study file
+
+def load_study(path: str) -> tuple[dict, list[Point]]:
+    """(settings, points) of a study file; settings has the [study] keys with defaults."""
+    with open(path, "rb") as fh:
+        raw = tomllib.load(fh)
+    unknown = set(raw) - {"study", "grid"}
+    if unknown:
+        raise ValueError(f"{path}: unknown blocks {sorted(unknown)} (allowed: study, grid)")
+    settings = dict(STUDY_DEFAULTS)
+    bad = set(raw.get("study", {})) - set(STUDY_DEFAULTS)
+    if bad:
+        raise ValueError(f"{path}: unknown [study] keys {sorted(bad)}")
+    settings.update(raw.get("study", {}))
+    grids = raw.get("grid", [])
+    if isinstance(grids, dict):
+        grids = [grids]
+    if not grids:
+        raise ValueError(f"{path}: no [[grid]] block")
+    points: list[Point] = []
+    for g in grids:
+        extra = set(g) - set(GRID_KEYS)
+        if extra:
+            raise ValueError(f"{path}: unknown grid keys {sorted(extra)}")
+        lists = [g.get(k, d) for k, d in zip(GRID_KEYS, ([0.76], [100.0], [1.0], [500], [1]))]
+        lists = [v if isinstance(v, list) else [v] for v in lists]
+        for phi, s, mu, n, seed in itertools.product(*lists):
+            p = Point(int(n), float(phi), float(s), float(mu), int(seed))
+            if p not in points:
+                points.append(p)
+    return settings, points
+
+
+def init(study_file: str, workdir: str) -> list[Point]:
+    """Create (or extend) the workspace of a study file; returns its points."""
+    settings, points = load_study(study_file)
+    os.makedirs(os.path.join(workdir, "points"), exist_ok=True)
+    dst = os.path.join(workdir, "study.toml")
+    if os.path.abspath(study_file) != os.path.abspath(dst):
+        shutil.copyfile(study_file, dst)
+    base = settings["base_scene"]
+    base_dst = os.path.join(workdir, "base_scene.toml")
+    if base:
+        src = base if os.path.isabs(base) else os.path.join(os.path.dirname(
+            os.path.abspath(study_file)), base)
+        if os.path.abspath(src) != os.path.abspath(base_dst):
+            shutil.copyfile(src, base_dst)
+    elif not os.path.exists(base_dst):
+        from hpc_lfdem.scene import DEFAULT_SCENE
+        with open(base_dst, "w", encoding="utf-8") as fh:
+            fh.write(DEFAULT_SCENE)
+    from hpc_lfdem import scene as scene_mod     # every point must make a valid scene
+    with open(base_dst, encoding="utf-8") as fh:
+        base_text = fh.read()
+    strain = settings["transient"] + settings["sample"]
+    for p in points:
+        scene_mod.load(base_text, p.overrides(strain))
+        d = point_dir(workdir, p)
+        os.makedirs(d, exist_ok=True)
+        with open(os.path.join(d, "point.json"), "w", encoding="utf-8") as fh:
+            json.dump(dict(asdict(p), name=p.name, strain=strain), fh, indent=1)
+    with open(os.path.join(workdir, "points.txt"), "w", encoding="utf-8") as fh:
+        fh.write("".join(p.name + "\n" for p in points))
+    return points
+
+
+def open_workspace(workdir: str) -> tuple[dict, list[Point]]:
+    return load_study(os.path.join(workdir, "study.toml"))
+
+
+def point_dir(workdir: str, p: Point) -> str:
+    return os.path.join(workdir, "points", p.name)
+
+
+# ---------------------------------------------------------------- state of a point
+
+def _read_state(d: str) -> dict:
+    try:
+        with open(os.path.join(d, "state.json"), encoding="utf-8") as fh:
+            return json.load(fh)
+    except (OSError, ValueError):
+        return {}
+
+
+def _write_state(d: str, **state) -> None:
+    tmp = os.path.join(d, "state.json.tmp")
+    with open(tmp, "w", encoding="utf-8") as fh:
+        json.dump(state, fh, indent=1)
+    os.replace(tmp, os.path.join(d, "state.json"))
+
+
+def run_progress(path: str) -> dict:
+    """What a run file holds: strain of the last snapshot, whether /rigidity covers every
+    snapshot, the file's status ('unknown' without one), the mean η of the last 10% of
+    rows. {} when the file cannot be read."""
+    from hpc_lfdem.io.reader import open_run
+    try:
+        with open_run(path) as run:
+            strains = run.snapshots.strains()
+            rig = run.rigidity
+            ts = run.timeseries
+            eta = ts["viscosity"] if "viscosity" in ts else np.empty(0)
+            tail = eta[int(0.9 * eta.size):]
+            tail = tail[np.isfinite(tail)]
+            return dict(strain=float(np.max(np.abs(strains))) if strains.size else 0.0,
+                        snapshots=int(strains.size),
+                        rigidity=rig is not None and len(rig) == strains.size,
+                        status=run.status,
+                        eta_tail=float(np.mean(tail)) if tail.size else float("nan"))
+    except (OSError, KeyError, ValueError):
+        return {}
+
+
+def point_status(workdir: str, p: Point, settings: dict) -> str:
+    """new, unfinished (a run file short of its strain), simulated (needs rigidity),
+    finished, jammed, failed."""
+    d = point_dir(workdir, p)
+    state = _read_state(d).get("status")
+    if state in ("finished", "jammed"):
+        return state
+    path = os.path.join(d, "run.h5")
+    if not os.path.exists(path):
+        return "failed" if state == "failed" else "new"
+    prog = run_progress(path)
+    if not prog:
+        return "failed" if state == "failed" else "unfinished"
+    if prog["status"] == "jammed":
+        return "jammed"
+    target = settings["transient"] + settings["sample"]
+    if prog["strain"] >= target * (1 - 1e-6):
+        return "finished" if prog["rigidity"] else "simulated"
+    return "failed" if state == "failed" else "unfinished"
+
+
+# ---------------------------------------------------------------- running
+
+def supports_resume() -> bool:
+    """Whether `hpc-lfdem run` has a --resume option (added by another branch)."""
+    from hpc_lfdem import run_cli
+    import argparse
+    ap = argparse.ArgumentParser()
+    run_cli.add_parser(ap.add_subparsers())
+    sub = ap._subparsers._group_actions[0].choices["run"]          # noqa: SLF001
+    return any("--resume" in a.option_strings for a in sub._actions)  # noqa: SLF001
+
+
+def run_command(workdir: str, p: Point, settings: dict, resume: bool) -> list[str]:
+    """The one place that builds a point's `hpc-lfdem run` arguments: continue the run file
+    with `run --resume RUN.h5` when asked and available, else run from the start
+    (--overwrite)."""
+    d = point_dir(workdir, p)
+    out = os.path.join(d, "run.h5")
+    if resume and os.path.exists(out) and supports_resume():
+        return ["run", "--resume", out, "--quiet"]
+    strain = settings["transient"] + settings["sample"]
+    args = ["run", os.path.join(workdir, "base_scene.toml"), "-o", out, "--overwrite",
+            "--quiet"]
+    for o in p.overrides(strain, int(settings.get("max_steps") or 0)):
+        args += ["--set", o]
+    return args
+
+
+def _launcher(ranks: int) -> list[str]:
+    py = [sys.executable, "-m", "mpi4py", "-m", "hpc_lfdem.cli"]
+    if ranks <= 1:
+        return [sys.executable, "-m", "hpc_lfdem.cli"]
+    return ["mpirun", "-n", str(ranks), "--oversubscribe", *py]
+
+
+def _env() -> dict:
+    env = dict(os.environ, OMP_NUM_THREADS="1", OPENBLAS_NUM_THREADS="1",
+               NUMBA_NUM_THREADS="1")
+    if os.geteuid() == 0:
+        env.update(OMPI_ALLOW_RUN_AS_ROOT="1", OMPI_ALLOW_RUN_AS_ROOT_CONFIRM="1")
+    return env
+
+
+def run_point(workdir: str, p: Point, settings: dict) -> str:
+    """Bring one point to 'finished' (or jammed / failed); returns its status."""
+    status = point_status(workdir, p, settings)
+    if status in ("finished", "jammed"):
+        return status
+    d = point_dir(workdir, p)
+    path = os.path.join(d, "run.h5")
+    log = open(os.path.join(d, "log.txt"), "a", encoding="utf-8")
+    t0 = time.time()
+    try:
+        if status != "simulated":
+            cmd = _launcher(int(settings["ranks"])) + run_command(
+                workdir, p, settings, resume=status == "unfinished")
+            log.write(f"$ {' '.join(cmd)}\n")
+            log.flush()
+            timeout = float(settings.get("timeout") or 0) or None
+            try:
+                rc = subprocess.run(cmd, stdout=log, stderr=subprocess.STDOUT, env=_env(),
+                                    timeout=timeout).returncode
+            except subprocess.TimeoutExpired:
+                rc = "timeout"
+            prog = run_progress(path)
+            target = settings["transient"] + settings["sample"]
+            if not prog or (rc != 0 and rc != "timeout"):
+                _write_state(d, status="failed", returncode=rc, seconds=time.time() - t0)
+                return "failed"
+            if prog["status"] == "jammed" or (
+                    prog["strain"] < target * (1 - 1e-6)
+                    and prog["eta_tail"] > float(settings["jammed_viscosity"])):
+                _write_state(d, status="jammed", strain=prog["strain"],
+                             eta_tail=prog["eta_tail"], seconds=time.time() - t0)
+                return "jammed"
+            if prog["strain"] < target * (1 - 1e-6):
+                _write_state(d, status="unfinished", strain=prog["strain"],
+                             seconds=time.time() - t0)
+                return "unfinished"
+        cmd = _launcher(1) + ["rigidity", path]
+        log.write(f"$ {' '.join(cmd)}\n")
+        log.flush()
+        rc = subprocess.run(cmd, stdout=log, stderr=subprocess.STDOUT, env=_env()).returncode
+        if rc != 0:
+            _write_state(d, status="failed", step="rigidity", returncode=rc)
+            return "failed"
+        _write_state(d, status="finished", seconds=time.time() - t0)
+        return "finished"
+    finally:
+        log.close()
+
+
+def run_all(workdir: str, jobs: int | None = None, index: int | None = None,
+            quiet: bool = False) -> dict[str, str]:
+    """Run every point not finished (or only point `index` of points.txt), `jobs` at a time
+    (default: the machine's cores over the ranks per point). Returns name -> status."""
+    settings, points = open_workspace(workdir)
+    if index is not None:
+        points = [points[index]]
+    jobs = jobs or max(1, (os.cpu_count() or 1) // max(1, int(settings["ranks"])))
+    todo = [p for p in points if point_status(workdir, p, settings) not in
+            ("finished", "jammed")]
+    out = {p.name: point_status(workdir, p, settings) for p in points}
+
+    def one(p):
+        s = run_point(workdir, p, settings)
+        if not quiet:
+            print(f"{p.name}: {s}", flush=True)
+        return p.name, s
+
+    with ThreadPoolExecutor(max_workers=jobs) as pool:
+        for name, s in pool.map(one, todo):
+            out[name] = s
+    return out
+
+
+def status_table(workdir: str) -> list[tuple[str, str]]:
+    settings, points = open_workspace(workdir)
+    return [(p.name, point_status(workdir, p, settings)) for p in points]
+
+
+# ---------------------------------------------------------------- analysis
+
+POINT_COLUMNS = ("N", "phi", "stress", "mu", "seeds", "snapshots", "strain_sampled",
+                 "f_rig", "f_rig_err", "chi_rig", "chi_rig_err", "tau_m", "mean_n",
+                 "mean_n_err", "largest", "spanning", "eta", "eta_err", "eta_contact",
+                 "eta_contact_err", "eta_repulsive", "eta_repulsive_err", "eta_hydro",
+                 "eta_hydro_err", "shear_rate", "reliable", "status")
+
+
+def analyze(workdir: str) -> dict:
+    """Per state point (seeds combined) observables and the fits; writes
+    analysis/points.csv, analysis/fits.csv and analysis/summary.h5. Returns
+    dict(points=[rows], fits=[Fit], results={group: PointResult})."""
+    from hpc_lfdem.analysis import point as point_mod
+    from hpc_lfdem.analysis import summary
+    settings, points = open_workspace(workdir)
+    groups: dict[tuple, list[Point]] = {}
+    for p in points:
+        groups.setdefault(p.group, []).append(p)
+    rows, results = [], {}
+    for g, ps in sorted(groups.items()):
+        st = [point_status(workdir, p, settings) for p in ps]
+        done = [p for p, s in zip(ps, st) if s == "finished"]
+        if "jammed" in st and not done:
+            rows.append(dict(N=g[0], phi=g[1], stress=g[2], mu=g[3], seeds=0,
+                             status="jammed"))
+            continue
+        if not done:
+            continue
+        res = point_mod.analyse_point([os.path.join(point_dir(workdir, p), "run.h5")
+                                       for p in done], transient=settings["transient"])
+        results[g] = res
+        rows.append(dict(res.row(), status="finished"))
+    fits = summary.fit_all(rows, results)
+    out = os.path.join(workdir, "analysis")
+    os.makedirs(out, exist_ok=True)
+    summary.write_csv(os.path.join(out, "points.csv"), rows, POINT_COLUMNS)
+    summary.write_csv(os.path.join(out, "fits.csv"), summary.fit_rows(fits),
+                      ("fit", "group", "param", "value", "error", "ci_lo", "ci_hi",
+                       "quality", "n"))
+    summary.write_h5(os.path.join(out, "summary.h5"), rows, results, fits)
+    return dict(points=rows, fits=fits, results=results)
+
+
+def figures(workdir: str) -> list[str]:
+    """All figures of the study into DIR/figures (analysis first if missing)."""
+    from hpc_lfdem.figures import study_figures
+    if not os.path.exists(os.path.join(workdir, "analysis", "summary.h5")):
+        analyze(workdir)
+    return study_figures.make_all(workdir)
+
+
+# ---------------------------------------------------------------- command line
+
+def add_parser(sub) -> None:
+    p = sub.add_parser("study", help="grids of state points: init, run, status, analyze, "
+                                     "figures")
+    ss = p.add_subparsers(dest="action", metavar="ACTION")
+    ss.required = True
+    a = ss.add_parser("init", help="make the workspace DIR from a study file")
+    a.add_argument("study_file")
+    a.add_argument("dir")
+    a = ss.add_parser("run", help="run the points not finished (continue unfinished ones)")
+    a.add_argument("dir")
+    a.add_argument("-j", "--jobs", type=int, default=None,
+                   help="points at a time (default: cores / ranks per point)")
+    a.add_argument("--index", type=int, default=None,
+                   help="run only point INDEX of points.txt (a job array's task id)")
+    a = ss.add_parser("status", help="state of every point and the estimated cost")
+    a.add_argument("dir")
+    a = ss.add_parser("analyze", help="observables per point and fits -> DIR/analysis")
+    a.add_argument("dir")
+    a = ss.add_parser("figures", help="figures -> DIR/figures")
+    a.add_argument("dir")
+    p.set_defaults(func=main)
+
+
+def main(args) -> int:
+    try:
+        if args.action == "init":
+            pts = init(args.study_file, args.dir)
+            settings, _ = load_study(args.study_file)
+            strain = settings["transient"] + settings["sample"]
+            print(f"{len(pts)} points in {args.dir}; estimated {core_hours(pts, strain):.1f} "
+                  f"core-hours ({SECONDS_PER_STRAIN_N2000:g} s per strain unit at N = 2000, "
+                  f"∝ N^{COST_EXPONENT})")
+        elif args.action == "run":
+            res = run_all(args.dir, args.jobs, args.index)
+            bad = [k for k, v in res.items() if v in ("failed", "unfinished")]
+            return 1 if bad else 0
+        elif args.action == "status":
+            table = status_table(args.dir)
+            settings, pts = open_workspace(args.dir)
+            for name, s in table:
+                print(f"{s:11s} {name}")
+            counts = {s: sum(1 for _, t in table if t == s) for s in {t for _, t in table}}
+            left = [p for p, (_, s) in zip(pts, table) if s not in ("finished", "jammed")]
+            strain = settings["transient"] + settings["sample"]
+            print("  ".join(f"{k}: {v}" for k, v in sorted(counts.items())),
+                  f"| left: {core_hours(left, strain):.1f} core-hours (estimate)")
+        elif args.action == "analyze":
+            res = analyze(args.dir)
+            print(f"{len(res['points'])} state points, {len(res['fits'])} fits -> "
+                  f"{os.path.join(args.dir, 'analysis')}")
+        elif args.action == "figures":
+            for f in figures(args.dir):
+                print(f)
+    except (ValueError, OSError) as exc:
+        print(f"hpc-lfdem study: error: {exc}", file=sys.stderr)
+        return 2
+    return 0
+
+
+def read_points_csv(path: str) -> list[dict]:
+    """analysis/points.csv back as dicts of floats (strings kept where not numeric)."""
+    out = []
+    with open(path, newline="", encoding="utf-8") as fh:
+        for r in csv.DictReader(fh):
+            row = {}
+            for k, v in r.items():
+                try:
+                    row[k] = float(v)
+                except (TypeError, ValueError):
+                    row[k] = v
+            out.append(row)
+    return out
+
