@@ -186,13 +186,13 @@ def run_progress(path: str) -> dict:
             rig = run.rigidity
             ts = run.timeseries
             eta = ts["viscosity"] if "viscosity" in ts else np.empty(0)
-            tail = eta[int(0.9 * eta.size):]
+            tail = np.abs(eta[int(0.9 * eta.size):])     # a jammed packing's η flips sign
             tail = tail[np.isfinite(tail)]
             return dict(strain=float(np.max(np.abs(strains))) if strains.size else 0.0,
                         snapshots=int(strains.size),
                         rigidity=rig is not None and len(rig) == strains.size,
                         status=run.status,
-                        eta_tail=float(np.mean(tail)) if tail.size else float("nan"))
+                        eta_tail=float(np.median(tail)) if tail.size else float("nan"))
     except (OSError, KeyError, ValueError):
         return {}
 

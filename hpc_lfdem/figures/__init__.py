@@ -1,0 +1,1 @@
+"""Figures (matplotlib, Agg backend), drawn from analysis outputs and run files only."""

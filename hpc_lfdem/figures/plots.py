@@ -1,0 +1,225 @@
+"""One function per figure; each takes already-computed data and returns the saved paths.
+
+points: list of dicts (analysis/points.csv rows); fits: dict name -> list of fit dicts
+(attrs of analysis/summary.h5 /fits, see summary.write_h5)."""
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from matplotlib import colors, patches
+from matplotlib.collections import PatchCollection
+
+from hpc_lfdem.figures.style import COLUMN, DOUBLE, ETA, STRESS, figure, save
+
+
+def _finished(points):
+    return [p for p in points if p.get("status") == "finished"
+            and np.isfinite(float(p.get("eta", np.nan)))]
+
+
+def flow_curves(points, outdir, wc=None) -> list[str]:
+    """η_r(σ) per φ, one panel per μ (log–log, errors of the mean)."""
+    pts = _finished(points)
+    mus = sorted({p["mu"] for p in pts}, reverse=True)
+    fig, axes = figure(DOUBLE if len(mus) > 1 else COLUMN, 0.75 / max(len(mus), 1) * 1.3,
+                       ncols=max(len(mus), 1))
+    phis = sorted({p["phi"] for p in pts})
+    cmap = _cmap(len(phis))
+    for ax, mu in zip(axes[0], mus):
+        for k, phi in enumerate(phis):
+            c = sorted((p for p in pts if p["mu"] == mu and p["phi"] == phi),
+                       key=lambda p: p["stress"])
+            if not c:
+                continue
+            ax.errorbar([p["stress"] for p in c], [p["eta"] for p in c],
+                        yerr=[p["eta_err"] for p in c], marker="o", color=cmap(k),
+                        label=f"φ = {phi:.3f}", capsize=1.5)
+        ax.set_xscale("log")
+        ax.set_yscale("log")
+        ax.set_xlabel(STRESS)
+        ax.set_ylabel(ETA)
+        ax.set_title(f"μ = {mu:g}")
+    axes[0][0].legend(frameon=False, ncol=1)
+    return save(fig, outdir, "flow_curves")
+
+
+def flow_state(points, outdir, wc=None) -> list[str]:
+    """Flow-state diagram: the (φ, σ) plane, flowing points coloured by log η_r, jammed
+    points as crosses, and φ_J(σ) of the Wyart–Cates fits (per μ) as lines."""
+    mus = sorted({p["mu"] for p in points}, reverse=True)
+    fig, axes = figure(DOUBLE if len(mus) > 1 else COLUMN, 0.8 / max(len(mus), 1) * 1.2,
+                       ncols=max(len(mus), 1))
+    flowing = _finished(points)
+    eta = [p["eta"] for p in flowing if p["eta"] > 0]
+    norm = colors.LogNorm(min(eta), max(eta)) if eta else None
+    for ax, mu in zip(axes[0], mus):
+        f = [p for p in flowing if p["mu"] == mu]
+        j = [p for p in points if p["mu"] == mu and p.get("status") == "jammed"]
+        sc = ax.scatter([p["phi"] for p in f], [p["stress"] for p in f],
+                        c=[p["eta"] for p in f], norm=norm, cmap="viridis", s=14)
+        if j:
+            ax.scatter([p["phi"] for p in j], [p["stress"] for p in j], marker="x",
+                       color="k", s=14, label="jammed")
+            ax.legend(frameon=False, loc="lower left")
+        for w in (wc or []):
+            if abs(w.get("mu", math.nan) - mu) < 1e-12 and "phi_J_mu" in w:
+                from hpc_lfdem.analysis.fits import wc_phi_j
+                s = np.logspace(math.log10(min(p["stress"] for p in points) / 2),
+                                math.log10(max(p["stress"] for p in points) * 2), 100)
+                ax.plot(wc_phi_j(s, w["phi_J_mu"], w["phi_J_0"], w["sigma_star"]), s, "k-",
+                        label=r"$\phi_J(\sigma)$ (Wyart–Cates)")
+                ax.legend(frameon=False, loc="lower left")
+        ax.set_yscale("log")
+        ax.set_xlabel(r"$\phi$")
+        ax.set_ylabel(STRESS)
+        ax.set_title(f"μ = {mu:g}")
+    if eta:
+        fig.colorbar(sc, ax=axes[0][-1], label=ETA)
+    return save(fig, outdir, "flow_state")
+
+
+def snapshot(position, radius, category, box, shear_shift, outdir, title="",
+             name="snapshot") -> list[str]:
+    """Particles coloured bulk rigid / surface rigid / not rigid, across the periodic box
+    (discs crossing an edge drawn on both sides; the images above/below shifted by the
+    Lees–Edwards offset). position (N, 2) and radius (N,) in a; category (N,) 2/1/0."""
+    lx, ly = box
+    fig, axes = figure(COLUMN, ly / lx)
+    ax = axes[0][0]
+    palette = {2: "#b2182b", 1: "#f4a582", 0: "#d9d9d9"}
+    discs, cols = [], []
+    for (x, y), r, c in zip(position, radius, category):
+        for dy, sx in ((0, 0.0), (ly, shear_shift), (-ly, -shear_shift)):
+            for dx in (0, lx, -lx):
+                xx, yy = x + dx + sx, y + dy
+                xx = (xx + lx) % (3 * lx) - lx if abs(sx) > 0 else xx
+                if -r < xx < lx + r and -r < yy < ly + r:
+                    discs.append(patches.Circle((xx, yy), r))
+                    cols.append(palette[int(c)])
+    ax.add_collection(PatchCollection(discs, facecolors=cols, edgecolors="k",
+                                      linewidths=0.15))
+    ax.add_patch(patches.Rectangle((0, 0), lx, ly, fill=False, lw=0.8))
+    ax.set_xlim(0, lx)
+    ax.set_ylim(0, ly)
+    ax.set_aspect("equal")
+    ax.set_xlabel(r"$x\ /\ a$ (flow)")
+    ax.set_ylabel(r"$y\ /\ a$ (gradient)")
+    handles = [patches.Patch(color=palette[k], label=lab) for k, lab in
+               ((2, "bulk rigid"), (1, "surface rigid"), (0, "not rigid"))]
+    ax.legend(handles=handles, loc="upper center", bbox_to_anchor=(0.5, -0.14), ncol=3,
+              frameon=False)
+    if title:
+        ax.set_title(title)
+    return save(fig, outdir, name)
+
+
+def _cmap(n):
+    import matplotlib.pyplot as plt
+    cm = plt.get_cmap("viridis")
+    return lambda k: cm(k / max(n - 1, 1))
+
+
+def _curves(points):
+    out = {}
+    for p in points:
+        if p.get("status") == "finished" and np.isfinite(float(p.get("f_rig", np.nan))):
+            out.setdefault((p["N"], p["stress"], p["mu"]), []).append(p)
+    return {k: sorted(v, key=lambda p: p["phi"]) for k, v in sorted(out.items())}
+
+
+def rigidity_vs_phi(points, phi_c, outdir) -> list[str]:
+    """f_rig and χ_rig against φ − φ_c (φ_c per curve from the χ_rig peak; curves without one
+    against φ − 0). phi_c: dict (N, σ, μ) -> φ_c."""
+    fig, axes = figure(DOUBLE, 0.36, ncols=2)
+    curves = _curves(points)
+    cm = _cmap(len(curves))
+    for k, (key, c) in enumerate(curves.items()):
+        pc = phi_c.get(key, 0.0)
+        x = np.array([p["phi"] for p in c]) - pc
+        lab = f"N={key[0]:g}, σ={key[1]:g}, μ={key[2]:g}"
+        axes[0][0].errorbar(x, [p["f_rig"] for p in c], yerr=[p["f_rig_err"] for p in c],
+                            marker="o", color=cm(k), label=lab, capsize=1.5)
+        axes[0][1].errorbar(x, [p["chi_rig"] for p in c], yerr=[p["chi_rig_err"] for p in c],
+                            marker="o", color=cm(k), capsize=1.5)
+    axes[0][0].set_ylabel(r"$f_{\rm rig} = \langle m_{\rm rig}\rangle$")
+    axes[0][1].set_ylabel(r"$\chi_{\rm rig} = N\langle\delta m_{\rm rig}^2\rangle$")
+    for ax in axes[0]:
+        ax.set_xlabel(r"$\phi - \phi_c$")
+        ax.axvline(0, color="0.6", lw=0.5)
+    axes[0][0].legend(frameon=False)
+    return save(fig, outdir, "rigidity_vs_phi")
+
+
+def cluster_sizes(pn, tau, outdir) -> list[str]:
+    """(a) P(n) per point of one curve; (b) collapsed n^τ P(n) against n/⟨n⟩ (τ from the fit,
+    or 2 when none). pn: list of dicts n, P, P_err, phi, mean_n (one per φ)."""
+    fig, axes = figure(DOUBLE, 0.36, ncols=2)
+    cm = _cmap(len(pn))
+    t = tau if tau is not None and np.isfinite(tau) else 2.0
+    for k, d in enumerate(sorted(pn, key=lambda d: d["phi"])):
+        ok = d["P"] > 0
+        if not ok.any():
+            continue
+        axes[0][0].errorbar(d["n"][ok], d["P"][ok], yerr=d["P_err"][ok], marker="o",
+                            color=cm(k), label=f"φ = {d['phi']:.3f}", capsize=1.0)
+        axes[0][1].plot(d["n"][ok] / d["mean_n"], d["n"][ok] ** t * d["P"][ok], "o-",
+                        color=cm(k), label=rf"$\langle n\rangle$ = {d['mean_n']:.3g}")
+    for ax in axes[0]:
+        ax.set_xscale("log")
+        ax.set_yscale("log")
+    axes[0][0].set_xlabel(r"cluster size $n$ (particles)")
+    axes[0][0].set_ylabel(r"$P(n)$")
+    axes[0][1].set_xlabel(r"$n / \langle n\rangle$, $\langle n\rangle = \sum n^2P / \sum nP$")
+    axes[0][1].set_ylabel(rf"$n^{{\tau}} P(n)$, $\tau$ = {t:.2f}")
+    axes[0][0].legend(frameon=False)
+    axes[0][1].legend(frameon=False)
+    return save(fig, outdir, "cluster_sizes")
+
+
+def field_collapse(curves, fit, outdir) -> list[str]:
+    """m h^{−β/Δ} and χ h^{γ/Δ} against (φ − φ_c) h^{−1/Δ}. curves: list of (μ, rows) in the
+    fit's order (the first has h = 1); fit: dict of its parameters (phi_c, beta, gamma,
+    log_h1..)."""
+    fig, axes = figure(DOUBLE, 0.36, ncols=2)
+    pc, b, g = fit["phi_c"], fit["beta"], fit["gamma"]
+    d = b + g
+    cm = _cmap(len(curves))
+    for k, (mu, rs) in enumerate(curves):
+        h = math.exp(fit.get(f"log_h{k}", 0.0)) if k else 1.0
+        phi = np.array([r["phi"] for r in rs])
+        x = (phi - pc) * h ** (-1 / d)
+        axes[0][0].errorbar(x, np.array([r["f_rig"] for r in rs]) * h ** (-b / d),
+                            yerr=np.array([r["f_rig_err"] for r in rs]) * h ** (-b / d),
+                            marker="o", ls="", color=cm(k), label=f"μ = {mu:g}, h = {h:.3g}")
+        axes[0][1].errorbar(x, np.array([r["chi_rig"] for r in rs]) * h ** (g / d),
+                            yerr=np.array([r["chi_rig_err"] for r in rs]) * h ** (g / d),
+                            marker="o", ls="", color=cm(k))
+    axes[0][0].set_ylabel(r"$f_{\rm rig}\, h^{-\beta/\Delta}$")
+    axes[0][1].set_ylabel(r"$\chi_{\rm rig}\, h^{\gamma/\Delta}$")
+    for ax in axes[0]:
+        ax.set_xlabel(r"$(\phi - \phi_c)\, h^{-1/\Delta}$")
+    axes[0][0].legend(frameon=False, title=rf"$\phi_c$={pc:.4f}, β={b:.2f}, γ={g:.2f}")
+    return save(fig, outdir, "field_collapse")
+
+
+def finite_size(n, phi_c, err, fit, outdir) -> list[str]:
+    """φ_c(N) against N^{−1/(2ν)} with the extrapolation line (fit: phi_c_inf, a, nu)."""
+    fig, axes = figure(COLUMN, 0.75)
+    ax = axes[0][0]
+    nu = fit.get("nu", 4 / 3) if fit else 4 / 3
+    u = np.asarray(n, float) ** (-1 / (2 * nu))
+    ax.errorbar(u, phi_c, yerr=err, marker="o", ls="", capsize=1.5, label=r"$\chi_{\rm rig}$ peak")
+    if fit and "phi_c_inf" in fit:
+        uu = np.linspace(0, u.max() * 1.05, 50)
+        ax.plot(uu, fit["phi_c_inf"] + fit["a"] * uu, "k-",
+                label=rf"$\phi_c^\infty$ = {fit['phi_c_inf']:.4f}")
+    ax.set_xlabel(rf"$N^{{-1/(2\nu)}}$, $\nu$ = {nu:.3g}")
+    ax.set_ylabel(r"$\phi_c(N)$")
+    ax.set_xlim(left=0)
+    top = ax.secondary_xaxis("top", functions=(lambda v: np.where(v > 0, np.abs(v) + 1e-12,
+                                                                  np.nan) ** (-2 * nu),
+                                               lambda v: np.abs(v) ** (-1 / (2 * nu))))
+    top.set_xlabel(r"$N$")
+    ax.legend(frameon=False)
+    return save(fig, outdir, "finite_size")
