@@ -219,6 +219,8 @@ def _hh_sum(x, y, dy, start):
                     continue
                 j = np.searchsorted(x[a:b], x0, side="right") + a   # x[j-1] <= x0 < x[j]
                 for k in (j - 1, j):
+                    if not dy[k] > 0.0:        # a point without an error cannot weigh
+                        continue
                     w = 1.0 / (dy[k] * dy[k])
                     K += w
                     Kx += w * x[k]
@@ -234,7 +236,10 @@ def _hh_sum(x, y, dy, start):
             yfit = (Kxx * Ky - Kx * Kxy) / det + (K * Kxy - Kx * Ky) / det * x0
             dy2 = (Kxx - 2.0 * x0 * Kx + x0 * x0 * K) / det
             r = y[i] - yfit
-            total += r * r / (dy[i] * dy[i] + dy2)
+            var = dy[i] * dy[i] + dy2
+            if not var > 0.0:
+                continue
+            total += r * r / var
             count += 1
     return total, count
 
@@ -316,6 +321,8 @@ def collapse(make_groups, p0, steps, names, data=None, n_boot: int = 0, resample
     starts = np.atleast_2d(np.asarray(p0, float))      # several starts: the best S wins
     best = min((_minimise(objective, q, steps) for q in starts), key=objective)
     s_min, n = joint_quality(make_groups(best, data))
+    if n == 0:
+        raise ValueError("collapse: the curves do not overlap (or carry no errors)")
     k = len(best)
     h = np.array([max(abs(s) * 0.05, 1e-6) for s in steps])
     chi2 = lambda p: n * objective(p)                     # noqa: E731

@@ -18,6 +18,9 @@ import numpy as np
 
 from hpc_lfdem.analysis import fits as F
 
+# what a fit on too little or degenerate data raises; the fit is then listed with a note
+FIT_ERRORS = (RuntimeError, ValueError, ArithmeticError, np.linalg.LinAlgError, TypeError)
+
 
 def _curves(rows, keys):
     out = {}
@@ -52,7 +55,7 @@ def fit_all(rows: list[dict], results: dict) -> list:
             out.append(pk)
             pc = pk.params["phi_c"]
             phi_c[(n, s, mu)] = (pc, pk.errors["phi_c"])
-        except (ValueError, np.linalg.LinAlgError) as exc:
+        except FIT_ERRORS as exc:
             out.append(_tag(F.Fit("chi_peak", {}, {}, extra={"note": str(exc)}), g))
             continue
         above = (phi > pc) & (f > 0)
@@ -62,7 +65,7 @@ def fit_all(rows: list[dict], results: dict) -> list:
                                 p0=(float(np.max(f)), 0.5))
                 b.name = "beta"
                 out.append(_tag(b, g))
-            except (RuntimeError, ValueError) as exc:
+            except FIT_ERRORS as exc:
                 out.append(_tag(F.Fit("beta", {}, {}, extra={"note": str(exc)}), g))
         below = phi < pc
         if below.sum() >= 3:
@@ -71,7 +74,7 @@ def fit_all(rows: list[dict], results: dict) -> list:
                                 p0=(float(np.min(chi)), -1.0))
                 c.name = "gamma"
                 out.append(_tag(c, g))
-            except (RuntimeError, ValueError) as exc:
+            except FIT_ERRORS as exc:
                 out.append(_tag(F.Fit("gamma", {}, {}, extra={"note": str(exc)}), g))
         near = min(range(len(rs)), key=lambda k: abs(rs[k]["phi"] - pc))
         res = results.get((int(n), rs[near]["phi"], s, mu))
@@ -82,7 +85,7 @@ def fit_all(rows: list[dict], results: dict) -> list:
                                     edges=log_bins(int(n)))
                 t.name = "tau"
                 out.append(_tag(t, g + f" phi={rs[near]['phi']:g}"))
-            except (RuntimeError, ValueError) as exc:
+            except FIT_ERRORS as exc:
                 out.append(_tag(F.Fit("tau", {}, {}, extra={"note": str(exc)}), g))
     # field collapse across μ
     by_ns = {}
@@ -107,7 +110,7 @@ def fit_all(rows: list[dict], results: dict) -> list:
                                   n_boot=8)
             fc.extra["mu"] = [c[0] for c in curves]
             out.append(_tag(fc, f"N={n:g} sigma={s:g}"))
-        except (RuntimeError, ValueError, np.linalg.LinAlgError) as exc:
+        except FIT_ERRORS as exc:
             out.append(_tag(F.Fit("field_collapse", {}, {}, extra={"note": str(exc)}),
                             f"N={n:g} sigma={s:g}"))
     # φ_c(N)
@@ -130,7 +133,7 @@ def fit_all(rows: list[dict], results: dict) -> list:
                 w = F.wyart_cates(_arr(rs, "phi"), _arr(rs, "stress"), _arr(rs, "eta"),
                                   _arr(rs, "eta_err"))
                 out.append(_tag(w, f"N={n:g} mu={mu:g}"))
-            except (RuntimeError, ValueError) as exc:
+            except FIT_ERRORS as exc:
                 out.append(_tag(F.Fit("wyart_cates", {}, {}, extra={"note": str(exc)}),
                                 f"N={n:g} mu={mu:g}"))
     return out

@@ -13,6 +13,12 @@ from matplotlib.collections import PatchCollection
 from hpc_lfdem.figures.style import COLUMN, DOUBLE, ETA, STRESS, figure, save
 
 
+def _e(values):
+    """Error bars with NaN drawn as none (matplotlib 3.6 refuses all-NaN yerr)."""
+    v = np.asarray(values, float)
+    return np.where(np.isfinite(v), v, 0.0)
+
+
 def _finished(points):
     return [p for p in points if p.get("status") == "finished"
             and np.isfinite(float(p.get("eta", np.nan)))]
@@ -33,7 +39,7 @@ def flow_curves(points, outdir, wc=None) -> list[str]:
             if not c:
                 continue
             ax.errorbar([p["stress"] for p in c], [p["eta"] for p in c],
-                        yerr=[p["eta_err"] for p in c], marker="o", color=cmap(k),
+                        yerr=_e([p["eta_err"] for p in c]), marker="o", color=cmap(k),
                         label=f"φ = {phi:.3f}", capsize=1.5)
         ax.set_xscale("log")
         ax.set_yscale("log")
@@ -138,9 +144,9 @@ def rigidity_vs_phi(points, phi_c, outdir) -> list[str]:
         pc = phi_c.get(key, 0.0)
         x = np.array([p["phi"] for p in c]) - pc
         lab = f"N={key[0]:g}, σ={key[1]:g}, μ={key[2]:g}"
-        axes[0][0].errorbar(x, [p["f_rig"] for p in c], yerr=[p["f_rig_err"] for p in c],
+        axes[0][0].errorbar(x, [p["f_rig"] for p in c], yerr=_e([p["f_rig_err"] for p in c]),
                             marker="o", color=cm(k), label=lab, capsize=1.5)
-        axes[0][1].errorbar(x, [p["chi_rig"] for p in c], yerr=[p["chi_rig_err"] for p in c],
+        axes[0][1].errorbar(x, [p["chi_rig"] for p in c], yerr=_e([p["chi_rig_err"] for p in c]),
                             marker="o", color=cm(k), capsize=1.5)
     axes[0][0].set_ylabel(r"$f_{\rm rig} = \langle m_{\rm rig}\rangle$")
     axes[0][1].set_ylabel(r"$\chi_{\rm rig} = N\langle\delta m_{\rm rig}^2\rangle$")
@@ -161,7 +167,7 @@ def cluster_sizes(pn, tau, outdir) -> list[str]:
         ok = d["P"] > 0
         if not ok.any():
             continue
-        axes[0][0].errorbar(d["n"][ok], d["P"][ok], yerr=d["P_err"][ok], marker="o",
+        axes[0][0].errorbar(d["n"][ok], d["P"][ok], yerr=_e(d["P_err"][ok]), marker="o",
                             color=cm(k), label=f"φ = {d['phi']:.3f}", capsize=1.0)
         axes[0][1].plot(d["n"][ok] / d["mean_n"], d["n"][ok] ** t * d["P"][ok], "o-",
                         color=cm(k), label=rf"$\langle n\rangle$ = {d['mean_n']:.3g}")
@@ -190,10 +196,10 @@ def field_collapse(curves, fit, outdir) -> list[str]:
         phi = np.array([r["phi"] for r in rs])
         x = (phi - pc) * h ** (-1 / d)
         axes[0][0].errorbar(x, np.array([r["f_rig"] for r in rs]) * h ** (-b / d),
-                            yerr=np.array([r["f_rig_err"] for r in rs]) * h ** (-b / d),
+                            yerr=_e([r["f_rig_err"] for r in rs]) * h ** (-b / d),
                             marker="o", ls="", color=cm(k), label=f"μ = {mu:g}, h = {h:.3g}")
         axes[0][1].errorbar(x, np.array([r["chi_rig"] for r in rs]) * h ** (g / d),
-                            yerr=np.array([r["chi_rig_err"] for r in rs]) * h ** (g / d),
+                            yerr=_e([r["chi_rig_err"] for r in rs]) * h ** (g / d),
                             marker="o", ls="", color=cm(k))
     axes[0][0].set_ylabel(r"$f_{\rm rig}\, h^{-\beta/\Delta}$")
     axes[0][1].set_ylabel(r"$\chi_{\rm rig}\, h^{\gamma/\Delta}$")
@@ -209,7 +215,7 @@ def finite_size(n, phi_c, err, fit, outdir) -> list[str]:
     ax = axes[0][0]
     nu = fit.get("nu", 4 / 3) if fit else 4 / 3
     u = np.asarray(n, float) ** (-1 / (2 * nu))
-    ax.errorbar(u, phi_c, yerr=err, marker="o", ls="", capsize=1.5, label=r"$\chi_{\rm rig}$ peak")
+    ax.errorbar(u, phi_c, yerr=_e(err), marker="o", ls="", capsize=1.5, label=r"$\chi_{\rm rig}$ peak")
     if fit and "phi_c_inf" in fit:
         uu = np.linspace(0, u.max() * 1.05, 50)
         ax.plot(uu, fit["phi_c_inf"] + fit["a"] * uu, "k-",
