@@ -1,0 +1,94 @@
+"""The study workflow end to end on a miniature (studies/mini.toml: N = 40, 3 φ × 2 μ,
+strain 0.1), then what its parts promise: finished points skipped, jammed points recorded,
+the Python quickstart of the README."""
+import csv
+import json
+import os
+import shutil
+
+import pytest
+
+from hpc_lfdem import cli, study
+
+HERE = os.path.dirname(os.path.abspath(__file__))
+STUDIES = os.path.join(HERE, "..", "..", "studies")
+
+
+@pytest.fixture(scope="module")
+def mini(tmp_path_factory):
+    ws = str(tmp_path_factory.mktemp("study") / "ws")
+    assert cli.main(["study", "init", os.path.join(STUDIES, "mini.toml"), ws]) == 0
+    assert cli.main(["study", "run", ws, "-j", "2"]) == 0
+    return ws
+
+
+def test_mini_study_end_to_end(mini):
+    settings, points = study.open_workspace(mini)
+    assert len(points) == 6
+    with open(os.path.join(mini, "points.txt")) as fh:
+        assert [ln.strip() for ln in fh] == [p.name for p in points]
+    for p in points:
+        assert study.point_status(mini, p, settings) == "finished"
+        with open(os.path.join(study.point_dir(mini, p), "point.json")) as fh:
+            meta = json.load(fh)
+        assert meta["phi"] == p.phi and meta["strain"] == pytest.approx(0.1)
+    assert cli.main(["study", "analyze", mini]) == 0
+    with open(os.path.join(mini, "analysis", "points.csv")) as fh:
+        rows = list(csv.DictReader(fh))
+    assert len(rows) == 6 and all(r["status"] == "finished" for r in rows)
+    assert all(float(r["eta"]) > 1 for r in rows)          # η_r > solvent's 1
+    assert os.path.exists(os.path.join(mini, "analysis", "summary.h5"))
+    assert cli.main(["study", "figures", mini]) == 0
+    made = set(os.listdir(os.path.join(mini, "figures")))
+    for name in ("flow_curves", "flow_state", "rigidity_vs_phi", "cluster_sizes", "snapshot"):
+        assert {name + ".png", name + ".pdf"} <= made, name
+
+
+def test_finished_points_are_skipped(mini):
+    settings, points = study.open_workspace(mini)
+    before = {p.name: os.path.getmtime(os.path.join(study.point_dir(mini, p), "run.h5"))
+              for p in points}
+    assert set(study.run_all(mini, jobs=1, quiet=True).values()) == {"finished"}
+    after = {p.name: os.path.getmtime(os.path.join(study.point_dir(mini, p), "run.h5"))
+             for p in points}
+    assert before == after
+
+
+def test_unfinished_point_continued_and_jammed_recorded(mini, tmp_path):
+    ws = str(tmp_path / "ws")
+    shutil.copytree(mini, ws)
+    settings, points = study.open_workspace(ws)
+    p = points[0]
+    d = study.point_dir(ws, p)
+    os.remove(os.path.join(d, "state.json"))
+    import h5py
+    with h5py.File(os.path.join(d, "run.h5"), "a") as f:      # cut it short
+        last = sorted(f["snapshots"])[-1]
+        del f["snapshots"][last]
+        del f["rigidity"]
+    assert study.point_status(ws, p, settings) == "unfinished"
+    cmd = study.run_command(ws, p, settings, resume=True)
+    assert cmd[0] == "run" and ("--resume" in cmd) == study.supports_resume()
+    assert study.run_point(ws, p, settings) == "finished"
+    # a run whose file says jammed is recorded as such and not rerun
+    q = points[1]
+    with h5py.File(os.path.join(study.point_dir(ws, q), "run.h5"), "a") as f:
+        f.attrs["status"] = "jammed"
+    os.remove(os.path.join(study.point_dir(ws, q), "state.json"))
+    assert study.point_status(ws, q, settings) == "jammed"
+
+
+def test_study_file_errors(tmp_path):
+    bad = tmp_path / "bad.toml"
+    bad.write_text("[study]\nnmae = 'x'\n[[grid]]\nphi = [0.7]\n")
+    with pytest.raises(ValueError, match="nmae"):
+        study.load_study(str(bad))
+    assert cli.main(["study", "init", str(bad), str(tmp_path / "ws")]) == 2
+
+
+def test_core_hours_model():
+    # 145 s per strain unit at N = 2000: 10 points × 10 strain = 1450 s × 10 / 3600 h
+    pts = [study.Point(2000, 0.78, 100.0, 1.0, s) for s in range(10)]
+    assert study.core_hours(pts, 10.0) == pytest.approx(10 * 1450 / 3600)
+    assert study.core_hours([study.Point(4000, 0.78, 100.0, 1.0, 1)], 1.0) == \
+        pytest.approx(145 * 2 ** 1.13 / 3600)
