@@ -422,7 +422,7 @@ def main(args) -> int:
             pts = init(args.study_file, args.dir)
             settings, _ = load_study(args.study_file)
             strain = settings["transient"] + settings["sample"]
-            print(f"{len(pts)} points in {args.dir}; estimated {core_hours(pts, strain):.1f} "
+            print(f"{len(pts)} points in {args.dir}; estimated {core_hours(pts, strain):.2f} "
                   f"core-hours ({SECONDS_PER_STRAIN_N2000:g} s per strain unit at N = 2000, "
                   f"∝ N^{COST_EXPONENT})")
         elif args.action == "run":
@@ -438,7 +438,7 @@ def main(args) -> int:
             left = [p for p, (_, s) in zip(pts, table) if s not in ("finished", "jammed")]
             strain = settings["transient"] + settings["sample"]
             print("  ".join(f"{k}: {v}" for k, v in sorted(counts.items())),
-                  f"| left: {core_hours(left, strain):.1f} core-hours (estimate)")
+                  f"| left: {core_hours(left, strain):.2f} core-hours (estimate)")
         elif args.action == "analyze":
             res = analyze(args.dir)
             print(f"{len(res['points'])} state points, {len(res['fits'])} fits -> "
