@@ -223,9 +223,8 @@ def finite_size(n, phi_c, err, fit, outdir) -> list[str]:
     ax.set_xlabel(rf"$N^{{-1/(2\nu)}}$, $\nu$ = {nu:.3g}")
     ax.set_ylabel(r"$\phi_c(N)$")
     ax.set_xlim(left=0)
-    top = ax.secondary_xaxis("top", functions=(lambda v: np.where(v > 0, np.abs(v) + 1e-12,
-                                                                  np.nan) ** (-2 * nu),
-                                               lambda v: np.abs(v) ** (-1 / (2 * nu))))
-    top.set_xlabel(r"$N$")
+    for ui, ni, pi in zip(u, n, phi_c):           # the sizes written at their points
+        ax.annotate(f"N={ni:g}", (ui, pi), textcoords="offset points", xytext=(3, 3),
+                    fontsize=6)
     ax.legend(frameon=False)
     return save(fig, outdir, "finite_size")
