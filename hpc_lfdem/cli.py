@@ -11,7 +11,7 @@ EXIT_HARD = False     # set after a failed write: leave through os._exit, flushi
 
 
 def build_parser() -> argparse.ArgumentParser:
-    from hpc_lfdem import run_cli, status_cli
+    from hpc_lfdem import run_cli, status_cli, study
     from hpc_lfdem.rigidity import cli as rigidity_cli
 
     parser = argparse.ArgumentParser(
@@ -23,6 +23,7 @@ def build_parser() -> argparse.ArgumentParser:
     run_cli.add_parser(sub)
     rigidity_cli.add_parser(sub)
     status_cli.add_parser(sub)
+    study.add_parser(sub)
     return parser
 
 
