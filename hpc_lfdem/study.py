@@ -226,10 +226,13 @@ def run_command(workdir: str, p: Point, settings: dict, resume: bool) -> list[st
     (--overwrite)."""
     d = point_dir(workdir, p)
     out = os.path.join(d, "run.h5")
+    strain = settings["transient"] + settings["sample"]
     if resume and os.path.exists(out) and any(os.path.exists(out + ext)
                                               for ext in (".ckpt", ".ckpt.prev")):
-        return ["run", "--resume", out, "--quiet"]
-    strain = settings["transient"] + settings["sample"]
+        # the loop's targets are the study's (a resume may change run.strain, max_steps)
+        steps = int(settings.get("max_steps") or 0)
+        return ["run", "--resume", out, "--quiet", "--set", f"run.strain={strain!r}",
+                "--set", f"run.max_steps={steps}"]
     args = ["run", os.path.join(workdir, "base_scene.toml"), "-o", out, "--overwrite",
             "--quiet"]
     for o in p.overrides(strain, int(settings.get("max_steps") or 0)):

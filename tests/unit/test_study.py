@@ -62,10 +62,9 @@ def test_unfinished_point_continued_and_jammed_recorded(mini, tmp_path):
     d = study.point_dir(ws, p)
     os.remove(os.path.join(d, "state.json"))
     import h5py
-    with h5py.File(os.path.join(d, "run.h5"), "a") as f:      # cut it short
-        last = sorted(f["snapshots"])[-1]
-        del f["snapshots"][last]
-        del f["rigidity"]
+    # the point's run cut short, as a preempted job leaves it: run again to 5 steps only
+    short = study.run_command(ws, p, settings, resume=False) + ["--set", "run.max_steps=5"]
+    assert cli.main(short) == 0
     assert study.point_status(ws, p, settings) == "unfinished"
     cmd = study.run_command(ws, p, settings, resume=True)
     assert cmd[0] == "run" and "--resume" in cmd          # it has a checkpoint
