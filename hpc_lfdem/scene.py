@@ -76,6 +76,9 @@ SCHEMA: dict[str, dict[str, Key]] = {
         "jam_viscosity": Key(float, 1e6, 0.0, None, lo_open=True,
                              doc="jammed when σ Δt/Δγ over jam_window steps exceeds this "
                                  "(η0 units)"),
+        "accuracy": Key(str, "default", choices=("fast", "default", "accurate"),
+                        doc="preset of the keys it names in PRESETS (keys given explicitly "
+                            "win): measured cost and error in README, 'Choosing accuracy'"),
         "integrator": Key(str, "euler", choices=("euler", "midpoint")),
         "scheme": Key(str, "explicit", choices=("explicit", "implicit"),
                       doc="'explicit': LF-DEM's (springs and repulsion at the step's start, dt "
@@ -118,6 +121,8 @@ SCHEMA: dict[str, dict[str, Key]] = {
     },
 }
 OPTIONAL_BLOCKS = ("lubrication", "contact", "repulsion")
+# run.accuracy presets: the values they give to keys the scene leaves out
+PRESETS = {"fast": {"run.disp_max": 5e-3}, "default": {}, "accurate": {"run.disp_max": 5e-4}}
 
 DEFAULT_SCENE = """\
 # Built-in default scene: N=500, φ=0.76, σ=100 (LF-DEM's -s 100r), μ=1.
@@ -257,10 +262,12 @@ def load(text: str | None = None, overrides: list[str] | None = None) -> Scene:
             if k not in keys:
                 raise SceneError(f"unknown key {name}.{k}; allowed: {', '.join(keys)}")
         values = {}
+        preset = PRESETS.get((raw.get("run") or {}).get("accuracy", "default"), {})
         for k, spec in keys.items():
             if k not in given and spec.default is REQUIRED:
                 raise SceneError(f"missing {name}.{k}: expected {spec.allowed()}")
-            values[k] = _check(name, k, spec, given.get(k, spec.default))
+            default = preset.get(f"{name}.{k}", spec.default)
+            values[k] = _check(name, k, spec, given.get(k, default))
         blocks[name] = BLOCKS[name](**values)
     if blocks["lubrication"] is not None and blocks["lubrication"].model == "none":
         blocks["lubrication"] = None

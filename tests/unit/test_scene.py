@@ -90,3 +90,14 @@ def test_tangential_lubrication_cutoff_below_one():
     sc = scene.load(None, ["particles.N=2000", "lubrication.cutoff=2.0",
                            'lubrication.model="normal"'])
     assert sc.lubrication.model == "normal"   # 1/ξ only: no such bound
+
+
+def test_accuracy_presets_fill_only_keys_left_out():
+    # run.accuracy sets what PRESETS names; a key given in the scene wins
+    assert scene.load(None).run.disp_max == 2e-3
+    assert scene.load(None, ['run.accuracy="fast"']).run.disp_max == 5e-3
+    assert scene.load(None, ['run.accuracy="accurate"']).run.disp_max == 5e-4
+    sc = scene.load(None, ['run.accuracy="accurate"', "run.disp_max=1e-3"])
+    assert sc.run.disp_max == 1e-3
+    with pytest.raises(scene.SceneError, match="run.accuracy"):
+        scene.load(None, ['run.accuracy="exact"'])
