@@ -248,7 +248,15 @@ class Simulation:
         s.fill(blocks)
         grow = self.row_all[self.n:]
         t1 = time.perf_counter()
-        x = s.solve_columns(f[:self.n], grow, f[self.n:])
+        # a term the scene leaves out has no right-hand side to solve (its velocities are 0)
+        P = self.params
+        used = [k for k, on in enumerate((P.lubrication or P.contact,
+                                          P.contact or external is not None, P.repulsion))
+                if on]
+        x = np.zeros((self.n, 3, 3))
+        if used:
+            x[:, :, used] = s.solve_columns(f[:self.n][:, :, used], grow,
+                                            f[self.n:][:, :, used])
         t2 = time.perf_counter()
         its, res = s.iterations, s.residual
         xi, state, corr, t_limit = self.xi.copy(), self.state.copy(), None, 0.0

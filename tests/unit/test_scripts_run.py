@@ -36,6 +36,7 @@ def test_bench_step_writes_its_table(tmp_path):
     ("bench_solver.py", ["--sizes", "120", "--repeats", "1", "--warmup-steps", "2",
                          "--only", "mumps-cholesky", "cholmod"]),
     ("bench_rigidity.py", ["--sizes", "200", "--repeats", "1", "--seeds", "1"]),
+    ("bench_kinds.py", ["--n", "120", "--steps", "3", "--blocks", "1", "--warm", "2"]),
 ])
 def test_other_benchmarks_run(script, args, tmp_path):
     extra = ["--json", str(tmp_path / "s.json")] if script == "bench_scaling.py" else \
