@@ -76,6 +76,8 @@ def write_checkpoint(sim, writer, loop: Loop, outcome: str = "running") -> None:
     """Write the buffered rows, then the checkpoint (collective). The checkpoint records how
     many rows and snapshots the run file held, so a resume cuts off what came after it."""
     writer.flush()
+    if writer.path is None:                 # nothing recorded, nothing to continue from
+        return
     info = {"n_rows": writer.n_rows, "n_snapshots": writer.n_snapshots,
             "next_snap": loop.next_snap, "next_ckpt": loop.next_ckpt, "outcome": outcome,
             "written": time.time()}
@@ -89,6 +91,21 @@ def write_checkpoint(sim, writer, loop: Loop, outcome: str = "running") -> None:
     if err:
         from hpc_lfdem.io.runfile import WriteError
         raise WriteError(err)
+
+
+class NoWriter:
+    """A writer that records nothing (Simulation.run without a run file)."""
+    status = status_message = ""
+    path = None
+
+    def snapshot(self, sol, reason: str = "") -> None:
+        pass
+
+    def record(self, sol) -> None:
+        pass
+
+    def flush(self) -> None:
+        pass
 
 
 def done(sim) -> bool:

@@ -506,6 +506,23 @@ class Simulation:
             raise RuntimeError(f"restore: {saved_contacts - kept} contact histories of the "
                                "checkpoint found no pair in the rebuilt list")
 
+    # ---------------------------------------------------------------- the run
+    def run(self, writer=None, strain: float | None = None, quiet: bool = True) -> str:
+        """Advance to `strain` (default: the scene's run.strain) or run.max_steps, as
+        `hpc-lfdem run` does (snapshots, time series and checkpoints into `writer`, a
+        `hpc_lfdem.io.runfile.RunWriter`; None records nothing), stopping at the guards
+        (jammed, failed) or at a stop signal. Returns the outcome: 'finished', 'jammed',
+        'failed' or 'stopped'. Collective."""
+        from hpc_lfdem import run_control
+        from hpc_lfdem import scene as scene_mod
+        if strain is not None:                     # run.strain is safe to change mid-run
+            self.scene = scene_mod.load(self.scene.text, [f"run.strain={float(strain)!r}"])
+        loop = run_control.Loop(next_snap=abs(self.strain),
+                                next_ckpt=abs(self.strain) + self.scene.run.checkpoint_strain)
+        with run_control.StopSignals() as stop:
+            return run_control.run(self, writer or run_control.NoWriter(), loop, stop,
+                                   quiet=quiet)
+
     # ---------------------------------------------------------------- views
     def pair_forces(self, sol: Solution) -> np.ndarray:
         """Per pair of the list, the forces on its first sphere at the solution `sol` of
