@@ -15,7 +15,7 @@ from numba import njit
 
 from hpc_lfdem.pairs import contact, dashpot, lubrication, repulsion
 
-N_COEF = 18
+N_COEF = lubrication.N_SLOTS
 
 
 @njit(cache=True)
@@ -189,7 +189,7 @@ def pair_stress(pos, radius, pi, pj, P, xi, coef, active, dt, v, shear_rate, wit
             if forces == 1:
                 contact.spring_forces(ai, aj, dx, dy, h, xi[p, 0], xi[p, 1], kn, kt, f)
                 _dipole(r, dx, dy, f[3], f[4], out, 2)
-        elif coef[p, 0] != 0.0:
+        elif coef[p, lubrication.XA] != 0.0:
             s[:] = 0.0
             lubrication.stresslet(dx, dy, coef[p], vp, shear_rate if with_strain else 0.0, s)
             for k in range(3):
@@ -386,7 +386,7 @@ def pair_forces(pos, radius, pi, pj, P, xi, coef, active, v, shear_rate, out):
         for k in range(10):
             out[p, k] = 0.0
         out[p, 8] = h
-        if coef[p, 0] != 0.0 or active[p] >= 1:
+        if coef[p, lubrication.XA] != 0.0 or active[p] >= 1:
             R[:, :] = 0.0
             lubrication.resistance(dx, dy, coef[p], R)
             fx, fy = 0.0, 0.0

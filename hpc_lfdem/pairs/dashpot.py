@@ -11,26 +11,27 @@ from __future__ import annotations
 
 from numba import njit
 
-from hpc_lfdem.pairs.lubrication import g1_xa, g2_ya, g2_yb, g2_yc, g4_yc
+from hpc_lfdem.pairs.lubrication import (XA, YA, YB0, YB1, YC00, YC01, YC11, g1_xa,
+                                         g2_ya, g2_yb, g2_yc, g4_yc)
 
 
 @njit(cache=True)
 def coefficients(a0, a1, normal, tangential, c):
-    """Dashpot coefficients into c (18,), in the slots of `lubrication.coefficients` (0 X^A,
-    1 Y^A, 2–3 Y^B, 4–6 Y^C; the strain slots 7–12 stay zero). normal = 4 kn τ,
+    """Dashpot coefficients into c, in the slots of `lubrication.coefficients` (XA, YA, YB0,
+    YB1, YC00, YC01, YC11; the strain slots stay zero). normal = 4 kn τ,
     tangential = log(1/δ) (0: no tangential dashpot)."""
     lam = a1 / a0
     inv = 1.0 / lam
     c[:] = 0.0
-    c[0] = a0 * g1_xa(lam) * normal
+    c[XA] = a0 * g1_xa(lam) * normal
     if tangential > 0.0:
         ro = a0 + a1
-        c[1] = a0 * g2_ya(lam) * tangential
-        c[2] = (2.0 / 3.0) * a0 * a0 * g2_yb(lam) * tangential
-        c[3] = (2.0 / 3.0) * a1 * a1 * g2_yb(inv) * tangential
-        c[4] = (4.0 / 3.0) * a0**3 * g2_yc(lam) * tangential
-        c[5] = ro**3 / 6.0 * g4_yc(lam) * tangential
-        c[6] = (4.0 / 3.0) * a1**3 * g2_yc(inv) * tangential
+        c[YA] = a0 * g2_ya(lam) * tangential
+        c[YB0] = (2.0 / 3.0) * a0 * a0 * g2_yb(lam) * tangential
+        c[YB1] = (2.0 / 3.0) * a1 * a1 * g2_yb(inv) * tangential
+        c[YC00] = (4.0 / 3.0) * a0**3 * g2_yc(lam) * tangential
+        c[YC01] = ro**3 / 6.0 * g4_yc(lam) * tangential
+        c[YC11] = (4.0 / 3.0) * a1**3 * g2_yc(inv) * tangential
 
 
 @njit(cache=True)
@@ -42,9 +43,9 @@ def affine_force(dx, dy, dyij, c, out):
     dn = dx * dyij
     tx = dyij - dn * dx
     ty = -dn * dy
-    wb = 0.5 * (c[2] + c[3])        # −(Y^B_00 + Y^B_10) Ω∞ with Ω∞ = −1/2
-    out[0] = c[0] * dn * dx + c[1] * tx + wb * dy
-    out[1] = c[0] * dn * dy + c[1] * ty - wb * dx
+    wb = 0.5 * (c[YB0] + c[YB1])        # −(Y^B_00 + Y^B_10) Ω∞ with Ω∞ = −1/2
+    out[0] = c[XA] * dn * dx + c[YA] * tx + wb * dy
+    out[1] = c[XA] * dn * dy + c[YA] * ty - wb * dx
 
 
 @njit(cache=True)
@@ -58,6 +59,6 @@ def strain_forcing(a0, a1, dx, dy, dyij, c, ge, f):
     ge[1] += f[1]
     ge[3] -= f[0]
     ge[4] -= f[1]
-    if c[1] != 0.0:
+    if c[YA] != 0.0:
         ge[2] += a0 * cross
         ge[5] += a1 * cross

@@ -18,6 +18,13 @@ import math
 
 from numba import njit
 
+# Named slots of the coefficient array c (N_SLOTS,) that `coefficients` fills (the dashpot
+# fills XA..YC11): squeeze and shear resistance (X^A, Y^A), Y^B of sphere 0 and 1, Y^C (00,
+# 01 = 10, 11), the strain forcing's sums (X^G, Y^G, torques Y^H of sphere 0 and 1), the
+# strain stresslet's sums (X^M, Y^M) and the rotation stresslet's Y^M of sphere 0 and 1.
+(XA, YA, YB0, YB1, YC00, YC01, YC11, XG, YG, YH0, YH1, XM, YM, YMR0, YMR1) = range(15)
+N_SLOTS = 18
+
 # --- dimensionless g-functions (JO 1984, Jeffrey 1992); l = λ ---
 
 
@@ -94,46 +101,45 @@ def regularised_gap(a0, a1, h, delta):
 
 @njit(cache=True)
 def coefficients(a0, a1, h, tangential, delta, c):
-    """Dimensional resistance functions of the pair into c (18,):
-    0 X^A (X00 = X11 = −X01 = −X10), 1 Y^A (same pattern), 2 b0 = Y^B_00 = −Y^B_01,
-    3 b1 = Y^B_10 = −Y^B_11, 4 Y^C_00, 5 Y^C_01 = Y^C_10, 6 Y^C_11,
-    7 X^G_00 + X^G_10 (= −(X^G_01 + X^G_11)), 8 Y^G_00 + Y^G_10 (likewise),
-    9 Y^H_00 + Y^H_10, 10 Y^H_01 + Y^H_11, 11 Σ X^M_αβ, 12 Σ Y^M_αβ, 13 Y^M_00 + Y^M_10,
-    14 Y^M_01 + Y^M_11; 15–17 unused (zero)."""
+    """Dimensional resistance functions of the pair into c (N_SLOTS,), by slot:
+    XA X^A (X00 = X11 = −X01 = −X10), YA Y^A (same pattern), YB0 = Y^B_00 = −Y^B_01,
+    YB1 = Y^B_10 = −Y^B_11, YC00, YC01 = YC10, YC11, XG X^G_00 + X^G_10 (= −(X^G_01 +
+    X^G_11)), YG Y^G_00 + Y^G_10 (likewise), YH0 Y^H_00 + Y^H_10, YH1 Y^H_01 + Y^H_11,
+    XM Σ X^M_αβ, YM Σ Y^M_αβ, YMR0 Y^M_00 + Y^M_10, YMR1 Y^M_01 + Y^M_11; the rest zero."""
     lam = a1 / a0
     inv = 1.0 / lam
     xi = regularised_gap(a0, a1, h, delta)
     q = 1.0 / xi
     c[:] = 0.0
-    c[0] = a0 * g1_xa(lam) * q
-    c[7] = (2.0 / 3.0) * (a0 * a0 * g1_xg(lam) + a1 * a1 * g1_xg(inv)) * q
-    c[11] = (10.0 / 9.0) * (a0**3 * g1_xm(lam) + 2.0 * a0**3 * g4_xm(lam)
+    c[XA] = a0 * g1_xa(lam) * q
+    c[XG] = (2.0 / 3.0) * (a0 * a0 * g1_xg(lam) + a1 * a1 * g1_xg(inv)) * q
+    c[XM] = (10.0 / 9.0) * (a0**3 * g1_xm(lam) + 2.0 * a0**3 * g4_xm(lam)
                             + a1**3 * g1_xm(inv)) * q
     if tangential:
         lg = math.log(q)
         ro = a0 + a1
-        c[1] = a0 * g2_ya(lam) * lg
-        c[2] = (2.0 / 3.0) * a0 * a0 * g2_yb(lam) * lg
-        c[3] = (2.0 / 3.0) * a1 * a1 * g2_yb(inv) * lg
-        c[4] = (4.0 / 3.0) * a0**3 * g2_yc(lam) * lg
-        c[5] = ro**3 / 6.0 * g4_yc(lam) * lg
-        c[6] = (4.0 / 3.0) * a1**3 * g2_yc(inv) * lg
-        c[8] = (2.0 / 3.0) * (a0 * a0 * g2_yg(lam) + a1 * a1 * g2_yg(inv)) * lg
-        c[9] = (4.0 / 3.0) * (a0**3 * g2_yh(lam) + a1**3 * g5_yh(inv)) * lg
-        c[10] = (4.0 / 3.0) * (a0**3 * g5_yh(lam) + a1**3 * g2_yh(inv)) * lg
-        c[12] = (10.0 / 9.0) * (a0**3 * g2_ym(lam) + 2.0 * a0**3 * g5_ym(lam)
+        c[YA] = a0 * g2_ya(lam) * lg
+        c[YB0] = (2.0 / 3.0) * a0 * a0 * g2_yb(lam) * lg
+        c[YB1] = (2.0 / 3.0) * a1 * a1 * g2_yb(inv) * lg
+        c[YC00] = (4.0 / 3.0) * a0**3 * g2_yc(lam) * lg
+        c[YC01] = ro**3 / 6.0 * g4_yc(lam) * lg
+        c[YC11] = (4.0 / 3.0) * a1**3 * g2_yc(inv) * lg
+        c[YG] = (2.0 / 3.0) * (a0 * a0 * g2_yg(lam) + a1 * a1 * g2_yg(inv)) * lg
+        c[YH0] = (4.0 / 3.0) * (a0**3 * g2_yh(lam) + a1**3 * g5_yh(inv)) * lg
+        c[YH1] = (4.0 / 3.0) * (a0**3 * g5_yh(lam) + a1**3 * g2_yh(inv)) * lg
+        c[YM] = (10.0 / 9.0) * (a0**3 * g2_ym(lam) + 2.0 * a0**3 * g5_ym(lam)
                                 + a1**3 * g2_ym(inv)) * lg
         # the rotation stresslet takes Y^M (LF-DEM's addGUStresslet), the torque from the
         # strain Y^H (slots 9, 10); the two agree for equal spheres
-        c[13] = (10.0 / 9.0) * a0**3 * (g2_ym(lam) + g5_ym(lam)) * lg
-        c[14] = (10.0 / 9.0) * (a0**3 * g5_ym(lam) + a1**3 * g2_ym(inv)) * lg
+        c[YMR0] = (10.0 / 9.0) * a0**3 * (g2_ym(lam) + g5_ym(lam)) * lg
+        c[YMR1] = (10.0 / 9.0) * (a0**3 * g5_ym(lam) + a1**3 * g2_ym(inv)) * lg
 
 
 @njit(cache=True)
 def resistance(dx, dy, c, R):
     """Symmetric 6×6 lubrication resistance R of the pair (force on the fluid = R·V), from the
     coefficients c of `coefficients`, for V = (U0x, U0y, Ω0, U1x, U1y, Ω1)."""
-    xa, ya, b0, b1 = c[0], c[1], c[2], c[3]
+    xa, ya, b0, b1 = c[XA], c[YA], c[YB0], c[YB1]
     pxx = xa * dx * dx + ya * (1.0 - dx * dx)
     pxy = (xa - ya) * dx * dy
     pyy = xa * dy * dy + ya * (1.0 - dy * dy)
@@ -153,10 +159,10 @@ def resistance(dx, dy, c, R):
             R[3 * a + 1, 3 * b + 2] = yb[b][a] * ey
             R[3 * a + 2, 3 * b] = yb[a][b] * ex
             R[3 * a + 2, 3 * b + 1] = yb[a][b] * ey
-    R[2, 2] = c[4]
-    R[2, 5] = c[5]
-    R[5, 2] = c[5]
-    R[5, 5] = c[6]
+    R[2, 2] = c[YC00]
+    R[2, 5] = c[YC01]
+    R[5, 2] = c[YC01]
+    R[5, 5] = c[YC11]
 
 
 @njit(cache=True)
@@ -164,14 +170,14 @@ def strain_forcing(dx, dy, c, ge):
     """Force and torque on each sphere from the ambient strain at γ̇ = 1 (E = (e_x e_y +
     e_y e_x)/2): ge (6,) = (F0x, F0y, T0, F1x, F1y, T1)."""
     nen = dx * dy
-    x0 = c[7] - 2.0 * c[8]
-    ge[0] = x0 * nen * dx + c[8] * dy
-    ge[1] = x0 * nen * dy + c[8] * dx
+    x0 = c[XG] - 2.0 * c[YG]
+    ge[0] = x0 * nen * dx + c[YG] * dy
+    ge[1] = x0 * nen * dy + c[YG] * dx
     ge[3] = -ge[0]
     ge[4] = -ge[1]
     w = dx * dx - dy * dy
-    ge[2] = c[9] * w
-    ge[5] = c[10] * w
+    ge[2] = c[YH0] * w
+    ge[5] = c[YH1] * w
 
 
 @njit(cache=True)
@@ -181,11 +187,11 @@ def stresslet(dx, dy, c, v, shear_rate, s):
     Trace terms are kept (not made traceless), as in LF-DEM."""
     dv0 = dx * v[0] + dy * v[1]
     dv1 = dx * v[3] + dy * v[4]
-    xg = c[7] * (dv0 - dv1)                     # X^G sums: (X00+X10) dv0 + (X01+X11) dv1
+    xg = c[XG] * (dv0 - dv1)                     # X^G sums: (X00+X10) dv0 + (X01+X11) dv1
     s[0] -= xg * dx * dx
     s[1] -= xg * dx * dy
     s[2] -= xg * dy * dy
-    yg = c[8]
+    yg = c[YG]
     for k in range(2):
         vx, vy = v[3 * k], v[3 * k + 1]
         dvk = dx * vx + dy * vy
@@ -194,13 +200,13 @@ def stresslet(dx, dy, c, v, shear_rate, s):
         s[1] -= sg * (dx * vy + dy * vx - 2.0 * dx * dy * dvk)
         s[2] -= sg * (2.0 * dy * vy - 2.0 * dy * dy * dvk)
     wxx, wxy = -2.0 * dx * dy, dx * dx - dy * dy
-    om = c[13] * v[2] + c[14] * v[5]
+    om = c[YMR0] * v[2] + c[YMR1] * v[5]
     s[0] -= om * wxx
     s[1] -= om * wxy
     s[2] += om * wxx
     nen = dx * dy
-    xm = 1.5 * c[11] * nen * shear_rate
-    ym = 0.5 * c[12] * shear_rate
+    xm = 1.5 * c[XM] * nen * shear_rate
+    ym = 0.5 * c[YM] * shear_rate
     s[0] += xm * dx * dx + ym * (2.0 * nen - 4.0 * dx * dx * nen)
     s[1] += xm * dx * dy + ym * (1.0 - 4.0 * nen * nen)
     s[2] += xm * dy * dy + ym * (2.0 * nen - 4.0 * dy * dy * nen)

@@ -174,7 +174,7 @@ def test_repulsion_is_backward_euler():
                       lubrication="normal", repulsion={"F0": 1.0, "length": 0.05})
     lam, h0, big = 0.05, 0.05, 5.0
     sim = make_sim(text, [[20.0, 20.0], [22.0 + h0, 20.0]], [1.0, 1.0])
-    c = np.zeros(18)
+    c = np.zeros(lubrication.N_SLOTS)
     lubrication.coefficients(1.0, 1.0, h0, False, 1e-3, c)
     force = 0.5 * np.exp(-h0 / lam)
     owner = np.argsort(sim.gid)

@@ -10,7 +10,7 @@ PAIRS = [(1.0, 1.0), (1.0, 1.4), (1.4, 1.0)]
 
 def _pair(a0, a1, h, tangential, theta):
     dx, dy = np.cos(theta), np.sin(theta)
-    c = np.zeros(18)
+    c = np.zeros(lub.N_SLOTS)
     lub.coefficients(a0, a1, h, tangential, 1e-3, c)
     ge = np.zeros(6)
     lub.strain_forcing(dx, dy, c, ge)
@@ -37,12 +37,12 @@ def test_stresslet_of_velocities_is_adjoint_of_strain_forcing(a0, a1, tangential
         if tangential:
             # rotation coefficients Y^M (slots 13, 14) against Y^H (slots 9, 10), each the
             # stresslet's factor of (d_x² − d_y²) ω_α
-            defect = -((c[13] - c[9]) * v[2] + (c[14] - c[10]) * v[5]) * (dx * dx - dy * dy)
+            defect = -((c[lub.YMR0] - c[lub.YH0]) * v[2] + (c[lub.YMR1] - c[lub.YH1]) * v[5]) * (dx * dx - dy * dy)
             if a0 == a1:
-                assert c[13] == pytest.approx(c[9], rel=1e-12)
-                assert c[14] == pytest.approx(c[10], rel=1e-12)
+                assert c[lub.YMR0] == pytest.approx(c[lub.YH0], rel=1e-12)
+                assert c[lub.YMR1] == pytest.approx(c[lub.YH1], rel=1e-12)
             else:
-                assert abs(c[13] - c[9]) > 0.1 * abs(c[9])     # the difference is real
+                assert abs(c[lub.YMR0] - c[lub.YH0]) > 0.1 * abs(c[lub.YH0])     # the difference is real
         assert s[1] == pytest.approx(-ge @ v + defect, rel=1e-12, abs=1e-12)
 
 
@@ -54,10 +54,10 @@ def test_rotation_stresslet_takes_y_m():
     h = 0.05
     dx, dy, c, ge = _pair(1.0, 1.4, h, True, 0.3)
     lg = np.log(1.0 / (2 * h / 2.4 + 1e-3))
-    assert c[13] / lg == pytest.approx(0.26445, abs=1e-5)
-    assert c[14] / lg == pytest.approx(0.30489, abs=1e-5)
-    assert c[9] / lg == pytest.approx(0.210, abs=1e-3)
-    assert c[10] / lg == pytest.approx(0.359, abs=1e-3)
+    assert c[lub.YMR0] / lg == pytest.approx(0.26445, abs=1e-5)
+    assert c[lub.YMR1] / lg == pytest.approx(0.30489, abs=1e-5)
+    assert c[lub.YH0] / lg == pytest.approx(0.210, abs=1e-3)
+    assert c[lub.YH1] / lg == pytest.approx(0.359, abs=1e-3)
 
 
 @pytest.mark.parametrize("a0,a1", PAIRS)
@@ -97,7 +97,7 @@ def _held_pair(a0, a1, theta, tangential=True):
     torque or stresslet: this ties G, H and M (strain forcing, stresslet) to A, B, C
     (resistance, checked against Jeffrey–Onishi elsewhere)."""
     dx, dy = np.cos(theta), np.sin(theta)
-    c = np.zeros(18)
+    c = np.zeros(lub.N_SLOTS)
     lub.coefficients(a0, a1, 0.0, tangential, 1e-3, c)
     r = a0 + a1
     v = np.zeros(6)
@@ -128,7 +128,7 @@ def test_rigid_rotation_about_the_contact_point_is_free(a0, a1):
     # motion, so no lubrication force or torque (checks the signs of the B blocks)
     for theta in (0.3, 2.5):
         dx, dy = np.cos(theta), np.sin(theta)
-        c = np.zeros(18)
+        c = np.zeros(lub.N_SLOTS)
         lub.coefficients(a0, a1, 0.0, True, 1e-3, c)
         R = np.zeros((6, 6))
         lub.resistance(dx, dy, c, R)

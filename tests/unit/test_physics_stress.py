@@ -232,7 +232,7 @@ def end_of_step_stresses(sim, sol, dt, check_limit=False):
 
     parts = [np.zeros(3), np.zeros(3), np.zeros(3)]
     vels = [(rate * sol.v_rp, rate), (sol.v_ri - sol.v_rep, 0.0), (sol.v_rep, 0.0)]
-    coefs = np.zeros(18)
+    coefs = np.zeros(lub.N_SLOTS)
     cut = sim.scene.lubrication.cutoff
     for p in np.flatnonzero((2 * h / (rad[pi] + rad[pj]) < cut) & ~c):
         i, j = pi[p], pj[p]
