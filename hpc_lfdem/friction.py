@@ -19,10 +19,76 @@ Each column costs a pass over the factor, and their number grows with N (docs/ph
 """
 from __future__ import annotations
 
+import time
+
 import numpy as np
 
 from hpc_lfdem import assembly
+from hpc_lfdem.pairs import contact
 from hpc_lfdem.parallel.reduce import allsum
+
+# rounds of corrections, and the rounds in which a contact made sliding may stick again or
+# turn (after them the set only grows, so that contacts that make each other stick and slide,
+# or one whose turning turns it back through the stress control, cannot cycle; what is then
+# left inconsistent is counted)
+MAX_LIMIT_ROUNDS = 10
+FREE_ROUNDS = 4
+
+
+class HistoryLimit:
+    """The Coulomb limit on the stored histories only (`contact.coulomb_limit = "history"`,
+    and every explicit-scheme run): the solve is used as it is."""
+
+    def apply(self, sim, x, xi, state, coef, active, dt, rhs):
+        """(x, velocity parts, stresses, η_E, γ̇, limited pairs, seconds of corrections)."""
+        v_parts = [sim._all(x[:, :, k]) for k in range(3)]
+        stress, eta_e, _, rate = sim._stresses(v_parts, xi, coef, active, dt)
+        return x, v_parts, stress, eta_e, rate, np.zeros(0, np.int64), 0.0
+
+
+class StepLimit(HistoryLimit):
+    """`contact.coulomb_limit = "step"` (implicit scheme): the tangential forces applied in
+    the step obey the limit too, by the iterated Woodbury correction of this module."""
+
+    def apply(self, sim, x, xi, state, coef, active, dt, rhs):
+        corr, t_limit, x_first = None, 0.0, x
+        for rounds in range(MAX_LIMIT_ROUNDS + 1):
+            v_parts = [sim._all(x[:, :, k]) for k in range(3)]
+            stress, eta_e, _, rate = sim._stresses(v_parts, xi, coef, active, dt)
+            if rounds == MAX_LIMIT_ROUNDS:
+                sim.limit_unconverged += 1       # the last correction is used unchecked
+                break
+            tw = time.perf_counter()
+            v_now = rate * v_parts[0] + v_parts[1] + v_parts[2]
+            corr = limit_round(sim, corr, x_first, xi, active, v_now, rate, dt,
+                               rounds < FREE_ROUNDS)
+            if corr is not None and corr.changed:
+                x = corr.solution()
+            t_limit += time.perf_counter() - tw
+            if corr is None or not corr.changed:
+                break
+        if corr is None:
+            return x, v_parts, stress, eta_e, rate, np.zeros(0, np.int64), t_limit
+        sim.limit_inconsistent += corr.inconsistent
+        state[corr.pairs] = contact.SLIDING
+        for k, c in enumerate(corr.pairs):    # the right-hand sides of the system solved
+            i, j = sim.pi[c], sim.pj[c]
+            for col, fk in enumerate(rhs):
+                fk[i] += corr.beta[k, col] * corr.q[k, :3]
+                fk[j] += corr.beta[k, col] * corr.q[k, 3:]
+        return x, v_parts, stress, eta_e, rate, corr.pairs, t_limit
+
+
+NO_LIMIT = HistoryLimit()
+
+
+def coulomb(scene):
+    """The scene's Coulomb treatment within a step."""
+    con = scene.contact
+    if (con is not None and con.mu > 0 and con.coulomb_limit == "step"
+            and scene.run.scheme == "implicit"):
+        return StepLimit()
+    return NO_LIMIT
 
 
 class LimitCorrection:

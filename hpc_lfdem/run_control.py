@@ -15,7 +15,8 @@ Exit codes of `hpc-lfdem run` (the same on 1 and N ranks):
 Signals: the handler only sets a flag. Every step the ranks combine their flags with one
 Allreduce (MAX) of five integers: a signal seen by any rank, rank 0's wall-clock decisions
 (a status write is due, a checkpoint is due), and any rank's non-finite numbers or excessive
-overlap, so every rank stops, writes or checkpoints at the same step. Cost: ~10-30 µs per step on 2 ranks of one node against
+overlap, so every rank stops, writes or checkpoints at the same step. Cost: ~10-30 µs per
+step on 2 ranks of one node against
 milliseconds per step (docs/format.md).
 """
 from __future__ import annotations

@@ -15,11 +15,10 @@ from dataclasses import dataclass
 import numpy as np
 from mpi4py import MPI
 
-from hpc_lfdem import assembly, box, friction
+from hpc_lfdem import assembly, box, friction, stepping
 from hpc_lfdem.linalg import Pattern, ResistanceSolver
 from hpc_lfdem.neighbors import pair_list
 from hpc_lfdem.packing import random_packing
-from hpc_lfdem.pairs import contact
 from hpc_lfdem.parallel.halo import SlabDomain
 from hpc_lfdem.parallel.reduce import allmax, allsum
 from hpc_lfdem.params import pair_params
@@ -51,12 +50,6 @@ class Solution:
     limited: np.ndarray           # pairs made sliding at the Coulomb limit for this step
 
 
-# Coulomb limit within a step (friction.py): rounds of corrections, and the rounds in which a
-# contact made sliding may stick again or turn (after them the set only grows, so that
-# contacts that make each other stick and slide, or one whose turning turns it back through
-# the stress control, cannot cycle; what is then left inconsistent is counted)
-MAX_LIMIT_ROUNDS = 10
-FREE_ROUNDS = 4
 LAYOUT_CELL = 4.0   # a: side of the square cells that set the particles' order in memory
 
 
@@ -85,6 +78,10 @@ class Simulation:
         self.lx, self.ly = scene.box_lengths()
         self.area = self.lx * self.ly
         self.params = pair_params(scene)
+        # the choices a step makes, as objects (stepping.py, friction.py)
+        self.scheme = stepping.scheme(scene)
+        self.integrator = stepping.integrator(scene)
+        self.coulomb = friction.coulomb(scene)
         self.reach = interaction_range(scene) + scene.run.skin
         self.domain = SlabDomain(comm, self.lx, self.ly, self.reach)
         p = scene.particles
@@ -259,37 +256,11 @@ class Simulation:
                                             f[self.n:][:, :, used])
         t2 = time.perf_counter()
         its, res = s.iterations, s.residual
-        xi, state, corr, t_limit = self.xi.copy(), self.state.copy(), None, 0.0
-        limit = (dt > 0.0 and self.params.implicit > 0 and self.params.mu > 0
-                 and self.scene.contact.coulomb_limit == "step")
-        x_first = x
-        for rounds in range(MAX_LIMIT_ROUNDS + 1):
-            v_parts = [self._all(x[:, :, k]) for k in range(3)]
-            stress, eta_e, sigma_ri, rate = self._stresses(v_parts, xi, coef, active, dt)
-            if not limit:
-                break
-            if rounds == MAX_LIMIT_ROUNDS:
-                self.limit_unconverged += 1       # the last correction is used unchecked
-                break
-            tw = time.perf_counter()
-            v_now = rate * v_parts[0] + v_parts[1] + v_parts[2]
-            corr = friction.limit_round(self, corr, x_first, xi, active, v_now, rate, dt,
-                                        rounds < FREE_ROUNDS)
-            if corr is not None and corr.changed:
-                x = corr.solution()
-            t_limit += time.perf_counter() - tw
-            if corr is None or not corr.changed:
-                break
+        xi, state = self.xi.copy(), self.state.copy()
+        limit = self.coulomb if dt > 0.0 else friction.NO_LIMIT
+        x, v_parts, stress, eta_e, rate, limited, t_limit = limit.apply(
+            self, x, xi, state, coef, active, dt, (f_rp, f_c))
         s.iterations, s.residual = its, res       # of the main solve
-        if corr is not None:
-            self.limit_inconsistent += corr.inconsistent
-        limited = np.zeros(0, np.int64) if corr is None else corr.pairs
-        state[limited] = contact.SLIDING
-        for k, c in enumerate(limited):      # the right-hand sides of the system solved
-            i, j = self.pi[c], self.pj[c]
-            for col, fk in ((0, f_rp), (1, f_c)):
-                fk[i] += corr.beta[k, col] * corr.q[k, :3]
-                fk[j] += corr.beta[k, col] * corr.q[k, 3:]
         t3 = time.perf_counter()
         self.timers["assembly"] += t1 - t0
         self.timers["solve"] += t2 - t1 + t_limit      # the Coulomb corrections are solves
@@ -369,49 +340,20 @@ class Simulation:
         """One time step; returns the solution that moved the system (what is recorded):
         Euler, the one at the step's start; midpoint, the one at its midpoint. `dt` (explicit
         scheme only) replaces the time-step rule, as LF-DEM shortens a step to end on an
-        output strain; the differential tests use it to follow LF-DEM's steps."""
-        if self.params.implicit:
-            if dt is not None:
-                raise ValueError("step(dt=...) needs run.scheme = 'explicit'")
-            dt, sol, allowed, allowed_for = self._implicit_start()
-        else:                                # LF-DEM: the forces do not depend on dt
-            sol = self.solve()
-            dt = self.time_step(sol) if dt is None else dt
-        pos0, xi0, state0 = self.pos.copy(), self.xi.copy(), self.state.copy()
-        shift0, pos_all0 = self.shift, self.pos_all
-        use = sol
-        if self.scene.run.integrator == "midpoint":
-            self._advance(pos0, pos_all0, sol, 0.5 * dt, shift0)
-            use = self.solve(dt=0.5 * dt)
-            self.xi[:], self.state[:] = xi0, state0
-            pos_mid = self.pos_all
-            self._advance(pos0, pos_mid, use, dt, shift0)
-        else:
-            self._advance(pos0, pos_all0, sol, dt, shift0)
+        output strain; the differential tests use it to follow LF-DEM's steps. The scheme
+        (stepping.Explicit, Implicit) chooses dt and what the solves take; the integrator
+        (stepping.Euler, Midpoint) moves the system with them."""
+        dt, sol, memo = self.scheme.start(self, dt, self.integrator.fraction)
+        use = self.integrator.advance(self, self.scheme, sol, dt)
         self.disp_na += use.v[:self.n, :2] * dt
         self.vel = use.v[:self.n].copy()
         self.strain += use.shear_rate * dt
         self.time += dt
         self.dt = dt
-        if self.params.implicit:
-            self.dt_next = allowed if use is allowed_for else self.time_step(use, self.state)
+        self.scheme.finish(self, use, memo)
         self.steps += 1
         self._maybe_rebuild()
         return use
-
-    def _implicit_start(self):
-        """The implicit scheme's first solve of a step. The step length enters it (implicit
-        springs), so it is chosen from the previous step's velocities and checked against the
-        new ones: if these allow less than 2/3 of it, the solve is repeated with the shorter
-        step."""
-        dt = self.dt_next if self.dt_next is not None else self.time_step(self.solve())
-        half = 0.5 if self.scene.run.integrator == "midpoint" else 1.0
-        sol = self.solve(dt=half * dt)
-        allowed = self.time_step(sol)
-        if dt > 1.5 * allowed:
-            dt = allowed
-            sol = self.solve(dt=half * dt)
-        return dt, sol, allowed, sol
 
     def _advance(self, pos0, pos_old_all, sol: Solution, dt: float, shift0: float) -> None:
         self.shift = shift0 + sol.shear_rate * self.ly * dt

@@ -13,7 +13,6 @@ values, well under the 1e-8 allowed.
 """
 from __future__ import annotations
 
-import glob
 import math
 import os
 

@@ -37,12 +37,14 @@ def test_stresslet_of_velocities_is_adjoint_of_strain_forcing(a0, a1, tangential
         if tangential:
             # rotation coefficients Y^M (slots 13, 14) against Y^H (slots 9, 10), each the
             # stresslet's factor of (d_x² − d_y²) ω_α
-            defect = -((c[lub.YMR0] - c[lub.YH0]) * v[2] + (c[lub.YMR1] - c[lub.YH1]) * v[5]) * (dx * dx - dy * dy)
+            defect = -((c[lub.YMR0] - c[lub.YH0]) * v[2]
+                       + (c[lub.YMR1] - c[lub.YH1]) * v[5]) * (dx * dx - dy * dy)
             if a0 == a1:
                 assert c[lub.YMR0] == pytest.approx(c[lub.YH0], rel=1e-12)
                 assert c[lub.YMR1] == pytest.approx(c[lub.YH1], rel=1e-12)
             else:
-                assert abs(c[lub.YMR0] - c[lub.YH0]) > 0.1 * abs(c[lub.YH0])     # the difference is real
+                # the difference is real
+                assert abs(c[lub.YMR0] - c[lub.YH0]) > 0.1 * abs(c[lub.YH0])
         assert s[1] == pytest.approx(-ge @ v + defect, rel=1e-12, abs=1e-12)
 
 

@@ -8,7 +8,6 @@ import numpy as np
 import pytest
 
 from conftest import make_sim, scene_text
-from hpc_lfdem import assembly
 
 CONTACT = {"kn": 1e4, "mu": 1.0, "relaxation_time": 1e-3}
 REP = {"F0": 1.0, "length": 0.05}
