@@ -68,11 +68,11 @@ def test_explicit_spring_at_the_same_step_would_flip():
 
 def test_normal_spring_is_backward_euler():
     """Two equal spheres overlapping by h0 along x, no flow: the solve at step length D gives
-    the relative normal velocity of backward Euler, ḣ = 2 kn (−h0) / (a + 2 (X^A + c + kn D))
+    the relative normal velocity of backward Euler, ḣ = 2 kn (−h0) / (a + 2 (c + kn D))
     (drag a = 1; in contact no lubrication, the dashpot's normal coefficient c = 4 kn τ
     g1_XA(1) a = kn τ), so h0 + ḣ D = h0 / (1 + λ D) with λ = 2 kn / (a + 2 c), to 1e-10.
-    At D = 0.5, λD ≈ 9.6: the
-    explicit spring (dt = 0 in the solve) would carry h past −8 h0."""
+    At D = 0.5, λD ≈ 9.6: the explicit spring (dt = 0 in the solve) would carry h past
+    −8 h0."""
     text = scene_text(n=2, phi=0.002, ratio=1.0, small_share=1.0, mode="rate", rate=1e-9,
                       lubrication="normal", contact={"kn": 1e4, "mu": 1.0})
     h0 = -0.002
