@@ -47,8 +47,8 @@ def test_file_readable_and_status_while_running(tmp_path):
                 with h5py.File(out, "r") as f:       # a reader that holds the file open
                     n = len(f["snapshots"])
                     time.sleep(0.5)                  # while the run keeps writing
-            except OSError as exc:
-                if "lock" in str(exc):
+            except (OSError, KeyError) as exc:       # h5py raises either for a file
+                if "lock" in str(exc):               # caught mid-session (docs/format.md)
                     raise
                 continue                             # caught mid-session: try again
             seen = n
