@@ -211,44 +211,58 @@ def _dipole(r, dx, dy, fjx, fjy, out, row):
 
 
 @njit(cache=True)
-def advance_histories(pos_new, radius, pi, pj, P, xi, state, v, omega_inf, shear_rate,
-                      pos_old, dt):
+def advance_histories(pos_new, radius, pi, pj, P, xi, state, slip_last, v, omega_inf,
+                      shear_rate, pos_old, dt):
     """Contact histories after a step, as LF-DEM's Interaction::updateState: for a pair in
     contact before the step, ξ += (tangential relative velocity of the contact points at the
     old geometry, with v) dt; then, at the new positions, pairs not in contact get ξ = 0 and
     state 0, a contact that formed in the step starts with ξ = 0, non-sliding
     (Contact::activate), and every other ξ is projected on the new tangent line and clipped
-    to the Coulomb limit. v: non-affine velocities at the old positions. Returns the largest
-    tangential relative speed of the contact points over the contacts kept (LF-DEM's
-    max_sliding_velocity, which its next time step takes into account)."""
+    to the Coulomb limit. v: non-affine velocities at the old positions.
+
+    Returns the largest tangential slip speed of the contacts after the step, as LF-DEM's
+    next time step sees it (System::updateInteractions, max_sliding_velocity): a kept
+    contact's slip of this step, and for a contact formed in the step the slip its pair's
+    contact had when it last was one (slip_last, kept per pair while the pair stays within
+    LF-DEM's interaction range, the reduced gap P.cutoff; LF-DEM never resets it)."""
     vp = np.zeros(6)
     slip = 0.0
     stick_on_reversal = P.implicit > 0
+    reach = P.cutoff if P.lubrication > 0 else 0.5     # scene.DEFAULT_REACH
     for p in range(len(pi)):
         i, j = pi[p], pj[p]
         dx, dy, r, h = _geometry(pos_new, radius, i, j)
+        was = state[p]
+        new_state, u = contact.NONE, 0.0
+        if was != contact.NONE and P.contact > 0:      # its slip of this step, as LF-DEM
+            for k in range(2):
+                vp[k] = v[i, k]
+                vp[3 + k] = v[j, k]
+            vp[2] = v[i, 2] + omega_inf
+            vp[5] = v[j, 2] + omega_inf
+            dxo, dyo, ro, ho = _geometry(pos_old, radius, i, j)
+            dvx = shear_rate * (pos_old[j, 1] - pos_old[i, 1])
+            kn, kt = stiffness(radius[i], radius[j], P)
+            new_state, u = contact.update_history(radius[i], radius[j], dxo, dyo, dx, dy, h,
+                                                  xi[p], vp, dvx, dt, kn, kt, P.mu,
+                                                  stick_on_reversal and was == contact.SLIDING)
+            if P.mu > 0.0:
+                slip_last[p] = u
         if P.contact == 0 or h >= 0.0:
             xi[p, 0] = 0.0
             xi[p, 1] = 0.0
             state[p] = contact.NONE
+            if 2.0 * h > reach * (radius[i] + radius[j]):
+                slip_last[p] = 0.0        # LF-DEM drops the pair's object, and its memory
             continue
-        if state[p] == contact.NONE:         # the contact formed during this step
+        if was == contact.NONE:               # the contact formed during this step
             xi[p, 0] = 0.0
             xi[p, 1] = 0.0
             state[p] = contact.NON_SLIDING if P.mu > 0.0 else contact.FRICTIONLESS
+            slip = max(slip, slip_last[p])
             continue
-        for k in range(2):
-            vp[k] = v[i, k]
-            vp[3 + k] = v[j, k]
-        vp[2] = v[i, 2] + omega_inf
-        vp[5] = v[j, 2] + omega_inf
-        dxo, dyo, ro, ho = _geometry(pos_old, radius, i, j)
-        dvx = shear_rate * (pos_old[j, 1] - pos_old[i, 1])
-        kn, kt = stiffness(radius[i], radius[j], P)
-        state[p], u = contact.update_history(radius[i], radius[j], dxo, dyo, dx, dy, h, xi[p],
-                                             vp, dvx, dt, kn, kt, P.mu,
-                                             stick_on_reversal and state[p] == contact.SLIDING)
-        slip = max(slip, u)
+        state[p] = new_state
+        slip = max(slip, slip_last[p])
     return slip
 
 

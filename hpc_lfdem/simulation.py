@@ -124,6 +124,10 @@ class Simulation:
         self.pj = np.zeros(0, dtype=np.int64)
         self.xi = np.zeros((0, 2))
         self.state = np.zeros(0, dtype=np.int8)
+        # per pair, the contact-point slip speed the pair's contact last had (LF-DEM keeps it
+        # in the pair's object while the pair is within its interaction range, and its dt
+        # rule counts a re-formed contact's old value: see assembly.advance_histories)
+        self.slip_last = np.zeros(0)
         if restore is not None:
             self.restore_state(restore)
         else:
@@ -148,11 +152,12 @@ class Simulation:
         t0 = time.perf_counter()
         self.shift %= self.lx
         self.pos, _ = box.wrap(self.pos, self.lx, self.ly, self.shift)
-        keep = self.state > 0
+        keep = (self.state > 0) | (self.slip_last > 0)
         hist_owner = self.pi[keep]
         hist = {"key": np.stack([self.gid_all[self.pi[keep]], self.gid_all[self.pj[keep]]], 1)
                 if len(self.pi) else np.zeros((0, 2), np.int64),
-                "xi": self.xi[keep], "state": self.state[keep]}
+                "xi": self.xi[keep], "state": self.state[keep],
+                "slip": self.slip_last[keep]}
         if rebalance:
             self.domain.rebalance(self.pos[:, 1])
         arrays, rows = self.domain.migrate(
@@ -194,6 +199,7 @@ class Simulation:
         m = len(self.pi)
         self.xi = np.zeros((m, 2))
         self.state = np.zeros(m, dtype=np.int8)
+        self.slip_last = np.zeros(m)
         if len(hist["key"]) == 0 or m == 0:
             return
         nt = self.n_total
@@ -208,6 +214,7 @@ class Simulation:
                                "(the skin criterion was violated)")
         self.xi[order[at]] = hist["xi"]
         self.state[order[at]] = hist["state"]
+        self.slip_last[order[at]] = hist["slip"]
 
     def _positions_all(self, pos: np.ndarray) -> np.ndarray:
         return np.concatenate([pos, self.domain.ghost_positions(self.ghosts, pos, self.shift)])
@@ -360,7 +367,7 @@ class Simulation:
         self._move(pos0, pos_old_all[:self.n], sol, dt)
         self.slip = assembly.advance_histories(
             self.pos_all, self.radius_all, self.pi, self.pj, self.params, self.xi, self.state,
-            sol.v, -0.5 * sol.shear_rate, sol.shear_rate, pos_old_all, dt)
+            self.slip_last, sol.v, -0.5 * sol.shear_rate, sol.shear_rate, pos_old_all, dt)
 
     def _maybe_rebuild(self) -> None:
         dmax = float(np.max(np.hypot(self.disp_na[:, 0], self.disp_na[:, 1]), initial=0.0))
@@ -382,7 +389,7 @@ class Simulation:
     CHECKPOINT_SCALARS = ("strain", "time", "shift", "shift_build", "build_strain", "steps",
                           "dt", "rebuilds", "limit_unconverged", "limit_inconsistent")
     CHECKPOINT_PARTICLES = ("pos", "pos_build", "radius", "vel", "disp_na")   # by gid
-    CHECKPOINT_PAIRS = ("xi", "state")                                         # by gid pair
+    CHECKPOINT_PAIRS = ("xi", "state", "slip_last")                                       # by gid pair
 
     def checkpoint_state(self) -> dict:
         """This rank's part of the state at a step boundary: {'scalars': {name: float},
@@ -418,6 +425,7 @@ class Simulation:
             self.radius, self.vel = np.zeros(0), np.zeros((0, 3))
         self.pi = self.pj = np.zeros(0, np.int64)
         self.xi, self.state = np.zeros((0, 2)), np.zeros(0, np.int8)
+        self.slip_last = np.zeros(0)
         self.shift = float(sc["shift_build"])
         if same:
             self.domain.cuts = np.array(st["cuts"], np.float64)
