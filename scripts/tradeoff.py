@@ -198,7 +198,10 @@ def snapshot_data(path: str, cache: dict) -> list[dict]:
     return out
 
 
-def analyse(path: str, meta: dict, args, cache: dict, subsample: int = 1) -> dict:
+def analyse(path: str, meta: dict, args, cache: dict, subsample: int = 1,
+            upto: float | None = None) -> dict:
+    """Numbers of one run file over strain [--discard, end] (end: its last row, or `upto`
+    when that is earlier, to compare with a variant that ran a shorter strain)."""
     with h5py.File(path, "r") as f:
         ts = {k: f["timeseries"][k][...] for k in
               ("strain", "time", "wall", "n_contacts", "n_sliding", "max_overlap")}
@@ -206,6 +209,10 @@ def analyse(path: str, meta: dict, args, cache: dict, subsample: int = 1) -> dic
         n = int(f["scene"].attrs["particles.N"])
         stress = float(f["scene"].attrs["flow.stress"])
     s = np.abs(ts["strain"])
+    if upto is not None and len(s) and upto < s[-1]:
+        n_keep = int(np.searchsorted(s, upto, side="right"))
+        ts = {k: v[:n_keep] for k, v in ts.items()}
+        s = s[:n_keep]
     if len(s) < 3:
         return dict(status=status, strain=float(s[-1]) if len(s) else 0.0)
     end = float(s[-1])
@@ -235,7 +242,7 @@ def analyse(path: str, meta: dict, args, cache: dict, subsample: int = 1) -> dic
     slide_err = float(np.std(shares, ddof=1) / math.sqrt(len(shares))) if len(shares) > 1 \
         else math.nan
     snaps = snapshot_data(path, cache)
-    snaps = snaps[::subsample]
+    snaps = [x for x in snaps[::subsample] if x["strain"] <= end + 1e-9]
     ss = np.array([x["strain"] for x in snaps])
     mr = np.array([x["m_rig"] for x in snaps])
     frig, frig_err, nb_snap = block_stats(mr, ss, edges)
@@ -245,7 +252,12 @@ def analyse(path: str, meta: dict, args, cache: dict, subsample: int = 1) -> dic
     med = float(np.median(dw[keep])) if keep.any() else math.nan
     snap_cost = float(np.median(dw[steps]) - med) if steps else math.nan
     pebble = float(np.median([x["t_pebble"] for x in snaps])) if snaps else math.nan
-    return dict(status=status, strain=end, cost=cost, steps_per_strain=steps_per_strain,
+    check = []
+    for nb in sorted({args.blocks, max(2, args.blocks // 3)}, reverse=True):
+        check.append((nb, eta_blocks(s, ts["time"], stress,
+                                     np.linspace(args.discard, end, nb + 1))[1]))
+    return dict(status=status, strain=end, cost=cost, blocks_check=check,
+                steps_per_strain=steps_per_strain,
                 eta=eta, eta_err=eta_err, z=z, z_err=z_err, slide=slide, slide_err=slide_err,
                 frig=frig, frig_err=frig_err, n_snap=int(np.sum(ss >= args.discard)),
                 nb_snap=nb_snap,
@@ -280,7 +292,8 @@ def table(results: dict, args, loads: list) -> tuple[str, dict]:
              f"# variant strain {args.strain} in rounds of {args.chunk}; window from strain "
              f"{args.discard} cut into {args.blocks} blocks; error bars: standard error of the "
              "block means; diff = variant - ref (eta, z relative in %; sliding share, f_rig "
-             "absolute), ± combined bar, (within) when |diff| < bar",
+             "absolute), ± combined bar, (within) when |diff| < bar; a variant that ran a "
+             "shorter strain is compared with ref over the same window",
              f"# snapshots every {args.snapshot_every} in every run; cost = wall s per strain "
              "inside the run loop (one rank, nice, OMP/OPENBLAS 1 thread, shared 2-core "
              "machine)",
@@ -306,10 +319,13 @@ def table(results: dict, args, loads: list) -> tuple[str, dict]:
             continue
         cells = []
         row = dict(r)
+        rr = ref
+        if ref is not None and "eta" in ref and r["strain"] < ref["strain"] - 1e-6:
+            rr = ref.get("short", {}).get(round(r["strain"], 6), ref)
         for key, _, rel, unit in QUANT:
             v, e = r[key], r[key + "_err"]
-            if ref is not None and "eta" in ref and name != "ref":
-                d, err, within = diff(v, e, ref[key], ref[key + "_err"], rel)
+            if rr is not None and "eta" in rr and name != "ref":
+                d, err, within = diff(v, e, rr[key], rr[key + "_err"], rel)
             else:
                 d, err, within = math.nan, math.nan, False
             row[f"d_{key}"], row[f"d_{key}_err"], row[f"d_{key}_within"] = d, err, within
@@ -324,6 +340,11 @@ def table(results: dict, args, loads: list) -> tuple[str, dict]:
                      f"{cells[1][0]:>12s} {cells[1][1]:>18s} {cells[2][0]:>13s} "
                      f"{cells[2][1]:>20s} {cells[3][0]:>13s} {cells[3][1]:>20s} "
                      f"{r['ov_max']:7.4f} {r['ov_mean']:8.5f}  {status}")
+    if ref is not None and "blocks_check" in ref:
+        lines.append("# block-size check (ref): standard error of eta/eta0 with "
+                     + ", ".join(f"{nb} blocks {e:.3g}" for nb, e in ref["blocks_check"])
+                     + " (a bar growing with the block length means the blocks are correlated "
+                     "and the bars above are too small)")
     if ref is not None and "snap_cost" in ref:
         lines.append(f"# output cost per snapshot (ref run): write + extra solve "
                      f"{1e3 * ref['snap_cost']:.2f} ms (median excess of a snapshot row), pebble "
@@ -348,7 +369,8 @@ def plot(rows: dict, path: str, title: str) -> None:
             mk = "o" if not r.get(f"d_{key}_within") else "s"
             ax.errorbar(x, r["cost"], xerr=e, fmt=mk, ms=5, capsize=2,
                         mfc="none" if r.get(f"d_{key}_within") else None)
-            ax.annotate(name, (x, r["cost"]), fontsize=7, xytext=(3, 3),
+            label = name + "".join(f" = {p}" for p, v in PRESET_OF.items() if v == name)
+            ax.annotate(label, (x, r["cost"]), fontsize=7, xytext=(3, 3),
                         textcoords="offset points")
         ax.set_yscale("log")
         ax.set_xlabel(lab + "; open squares: within error")
@@ -378,6 +400,9 @@ def main(argv=None) -> int:
     p.add_argument("--blocks", type=int, default=9)
     p.add_argument("--snapshot-every", type=float, default=0.01)
     p.add_argument("--variants", nargs="+", default=DEFAULT_ORDER)
+    p.add_argument("--no-advance", nargs="*", default=[],
+                   help="variants (of --variants) reported as their run files stand but not "
+                        "run further (e.g. one too slow for the time available)")
     p.add_argument("--no-snap-rows", action="store_true")
     p.add_argument("--deadline", type=float, default=0.0,
                    help="seconds after which no new variant round is started (0: none)")
@@ -432,6 +457,13 @@ def main(argv=None) -> int:
                 r["message"] = f"exit {m['code']}: {m.get('message', '')}"
             results[name] = r
         ref = results.get("ref")
+        if ref is not None and "eta" in ref:       # ref over a shorter variant's window
+            ref["short"] = {}
+            for r in list(results.values()):
+                if "eta" in r and r["strain"] < ref["strain"] - 1e-6:
+                    ref["short"][round(r["strain"], 6)] = analyse(
+                        os.path.join(work, "ref.h5"), meta.get("ref", {}), args,
+                        caches["ref"], upto=r["strain"])
         if ref is not None and "eta" in ref and not args.no_snap_rows:
             for iv in (args.snapshot_every,) + SNAP_INTERVALS:
                 k = max(1, int(round(iv / args.snapshot_every)))
@@ -458,11 +490,11 @@ def main(argv=None) -> int:
         if args.deadline and time.time() - t_start > args.deadline:
             print(f"deadline: round {rnd + 1} not started", flush=True)
             break
-        loads.append(os.getloadavg()[0])
+        load_noted = False
         for name in args.variants:
             path = os.path.join(work, f"{name}.h5")
             m = meta.setdefault(name, {"round_rows": []})
-            if m.get("target", 0) >= target - 1e-12 or m.get("dead"):
+            if m.get("target", 0) >= target - 1e-12 or m.get("dead") or name in args.no_advance:
                 continue
             sets = base_sets(args) + VARIANTS[name][1] + [
                 f"particles.init_file={os.path.abspath(args.state_file)}",
@@ -474,6 +506,9 @@ def main(argv=None) -> int:
             else:
                 m["round_rows"] = [0]
                 cmd = [*sets_args(sets), "-o", path, "--overwrite"]
+            if not load_noted:
+                loads.append(round(os.getloadavg()[0], 2))
+                load_noted = True
             t0 = time.time()
             code, msg = hpc(cmd, log)
             m.update(code=code, message=msg if code else "", target=target,
