@@ -448,6 +448,8 @@ class Simulation:
         j = np.clip(np.searchsorted(saved, mine), 0, max(len(saved) - 1, 0))
         found = (saved[j] == mine) if len(saved) else np.zeros(len(mine), bool)
         for k in self.CHECKPOINT_PAIRS:
+            if k not in st["pairs"]:          # a checkpoint from before the key existed
+                continue
             cur = getattr(self, k)
             cur[found] = st["pairs"][k][j[found]]
         saved_contacts = int(np.sum(st["pairs"]["state"] > 0))

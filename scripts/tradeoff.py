@@ -85,12 +85,17 @@ def base_sets(args) -> list[str]:
 
 
 def env() -> dict:
-    return dict(os.environ, OMP_NUM_THREADS="1", OPENBLAS_NUM_THREADS="1")
+    """The runs use the hpc_lfdem this script imports (`-P` keeps the working directory off
+    sys.path, where `python -m` would put it first), with one BLAS/OpenMP thread."""
+    import hpc_lfdem
+    root = os.path.dirname(os.path.dirname(os.path.abspath(hpc_lfdem.__file__)))
+    path = os.pathsep.join(p for p in (root, os.environ.get("PYTHONPATH", "")) if p)
+    return dict(os.environ, OMP_NUM_THREADS="1", OPENBLAS_NUM_THREADS="1", PYTHONPATH=path)
 
 
 def hpc(cmd: list[str], log: str) -> tuple[int, str]:
     """One `hpc-lfdem run` as a subprocess; returns (exit code, last stderr line)."""
-    full = [sys.executable, "-m", "hpc_lfdem.cli", "run", "--quiet", *cmd]
+    full = [sys.executable, "-P", "-m", "hpc_lfdem.cli", "run", "--quiet", *cmd]
     with open(log, "a") as fh:
         fh.write("$ " + " ".join(full) + "\n")
         fh.flush()
@@ -152,6 +157,35 @@ def block_stats(x: np.ndarray, s: np.ndarray, edges: np.ndarray,
         return math.nan, math.nan, 0
     err = float(np.std(means, ddof=1) / math.sqrt(len(means))) if len(means) > 1 else math.nan
     return float(means.mean()), err, len(means)
+
+
+def aligned_blocks(s, t, stress, nc, nsl, n, ss, mr, edges) -> dict:
+    """Per block (NaN where a block has no data), aligned so that two runs over the same
+    window can be differenced block by block: eta, z, slide, frig."""
+    nb = len(edges) - 1
+    out = {k: np.full(nb, np.nan) for k in ("eta", "z", "slide", "frig")}
+    w = np.diff(s, prepend=s[0])
+    for k, (a, b) in enumerate(zip(edges[:-1], edges[1:])):
+        i = np.flatnonzero((s >= a) & (s <= b))
+        if len(i) > 1 and s[i[-1]] > s[i[0]]:
+            out["eta"][k] = stress * (t[i[-1]] - t[i[0]]) / (s[i[-1]] - s[i[0]])
+            ww = w[i]
+            if ww.sum() > 0:
+                out["z"][k] = np.sum(2.0 * nc[i] / n * ww) / ww.sum()
+                if np.sum(nc[i] * ww) > 0:
+                    out["slide"][k] = np.sum(nsl[i] * ww) / np.sum(nc[i] * ww)
+        m = (ss >= a) & (ss < b) if k < nb - 1 else (ss >= a) & (ss <= b)
+        if m.any():
+            out["frig"][k] = mr[m].mean()
+    return out
+
+
+def paired_err(x: np.ndarray, y: np.ndarray) -> float:
+    """Standard error of the mean of the block-by-block differences x - y."""
+    if x is None or y is None or len(x) != len(y):
+        return math.nan
+    d = (x - y)[np.isfinite(x - y)]
+    return float(np.std(d, ddof=1) / math.sqrt(len(d))) if len(d) > 1 else math.nan
 
 
 def eta_blocks(s, t, stress, edges):
@@ -252,11 +286,13 @@ def analyse(path: str, meta: dict, args, cache: dict, subsample: int = 1,
     med = float(np.median(dw[keep])) if keep.any() else math.nan
     snap_cost = float(np.median(dw[steps]) - med) if steps else math.nan
     pebble = float(np.median([x["t_pebble"] for x in snaps])) if snaps else math.nan
+    blocks = aligned_blocks(s, ts["time"], stress, ts["n_contacts"], ts["n_sliding"], n,
+                            ss, mr, edges)
     check = []
     for nb in sorted({args.blocks, max(2, args.blocks // 3)}, reverse=True):
         check.append((nb, eta_blocks(s, ts["time"], stress,
                                      np.linspace(args.discard, end, nb + 1))[1]))
-    return dict(status=status, strain=end, cost=cost, blocks_check=check,
+    return dict(status=status, strain=end, cost=cost, blocks_check=check, blocks=blocks,
                 steps_per_strain=steps_per_strain,
                 eta=eta, eta_err=eta_err, z=z, z_err=z_err, slide=slide, slide_err=slide_err,
                 frig=frig, frig_err=frig_err, n_snap=int(np.sum(ss >= args.discard)),
@@ -292,8 +328,10 @@ def table(results: dict, args, loads: list) -> tuple[str, dict]:
              f"# variant strain {args.strain} in rounds of {args.chunk}; window from strain "
              f"{args.discard} cut into {args.blocks} blocks; error bars: standard error of the "
              "block means; diff = variant - ref (eta, z relative in %; sliding share, f_rig "
-             "absolute), ± combined bar, (within) when |diff| < bar; a variant that ran a "
-             "shorter strain is compared with ref over the same window",
+             "absolute), ± the standard error of the block-by-block differences (paired: "
+             "variants start from one state, so their blocks are correlated with ref's), "
+             "(within) when |diff| < bar; a variant that ran a shorter strain is compared "
+             "with ref over the same window",
              f"# snapshots every {args.snapshot_every} in every run; cost = wall s per strain "
              "inside the run loop (one rank, nice, OMP/OPENBLAS 1 thread, shared 2-core "
              "machine)",
@@ -326,6 +364,10 @@ def table(results: dict, args, loads: list) -> tuple[str, dict]:
             v, e = r[key], r[key + "_err"]
             if rr is not None and "eta" in rr and name != "ref":
                 d, err, within = diff(v, e, rr[key], rr[key + "_err"], rel)
+                pe = paired_err(r["blocks"][key], rr["blocks"][key])
+                if math.isfinite(pe):          # the paired bar replaces the combined one
+                    err = 100 * pe / abs(rr[key]) if rel else pe
+                    within = abs(d) < err
             else:
                 d, err, within = math.nan, math.nan, False
             row[f"d_{key}"], row[f"d_{key}_err"], row[f"d_{key}_within"] = d, err, within
@@ -432,7 +474,11 @@ def main(argv=None) -> int:
     here = os.path.dirname(os.path.abspath(hpc_lfdem.__file__))
     commit = subprocess.run(["git", "-C", here, "rev-parse", "--short", "HEAD"],
                             capture_output=True, text=True).stdout.strip()
-    args.code = f"hpc_lfdem from {here} (git {commit or 'n/a'})"
+    dirty = subprocess.run(["git", "-C", here, "status", "--porcelain", "--", "."],
+                           capture_output=True, text=True).stdout.strip()
+    args.code = (f"hpc_lfdem from {here} (git {commit or 'n/a'}"
+                 f"{', uncommitted changes' if dirty else ''}; the code must not change "
+                 "while the runs go on)")
     t_start = time.time()
     args.state_file = make_state(args, work, log)
     metafile = os.path.join(work, "meta.json")
