@@ -11,9 +11,10 @@ Criteria (documented in docs/physics.md, "Stopping"):
 - not finite: a velocity or the shear rate is NaN or infinite;
 - overlap: the largest overlap exceeds `run.max_overlap` (in a): the contacts are too soft
   for the stress;
-- unstable: under stress control the shear rate changed sign in more than half of the last
-  100 steps while the run was not jammed: the explicit time step is too long for the
-  stiffest contact mode;
+- unstable: under stress control the shear rate changed sign in more than 10 of the last
+  100 steps while the strain moved on by more than 5 % of 100 disp_max over them (a packing
+  that rattles in place is left to the jamming test): the explicit time step is too long for
+  the stiffest contact mode. A flowing suspension's γ̇ keeps its sign;
 - dt collapse: dt below `run.dt_min`.
 """
 from __future__ import annotations
@@ -27,6 +28,7 @@ from hpc_lfdem.parallel.reduce import allmax
 
 NOT_FINITE, OVERLAP = 1, 2          # bits of the local flag
 FLIP_WINDOW = 100
+MAX_FLIPS = 10
 
 
 class Watch:
@@ -36,6 +38,7 @@ class Watch:
         self.run, self.flow = scene.run, scene.flow
         self.window = deque(maxlen=max(self.run.jam_window, 1) + 1)
         self.signs = deque(maxlen=FLIP_WINDOW + 1)
+        self.recent = deque(maxlen=FLIP_WINDOW + 1)      # (strain, time) over the same steps
 
     def local_flags(self, sim, sol) -> int:
         """This rank's flag bits for the step just taken (sol: the solution that moved it)."""
@@ -66,6 +69,7 @@ class Watch:
         if self.flow.mode != "stress":
             return None
         self.window.append((sim.strain, sim.time))
+        self.recent.append((sim.strain, sim.time))
         self.signs.append(sol.shear_rate > 0)
         full = self.run.jam_window > 0 and len(self.window) == self.window.maxlen
         if full:
@@ -75,12 +79,14 @@ class Watch:
                                   f"{self.run.jam_window} steps the strain grew by "
                                   f"{abs(g1 - g0):.3g} in a time {t1 - t0:.3g}, a viscosity "
                                   f"above run.jam_viscosity = {self.run.jam_viscosity:g}")
-        # rattling in a jammed packing flips γ̇ too: jamming, judged over its longer window,
-        # goes first
-        if len(self.signs) == self.signs.maxlen and (full or self.run.jam_window == 0):
+        if len(self.signs) == self.signs.maxlen:
             s = np.array(self.signs)
             flips = int(np.sum(s[1:] != s[:-1]))
-            if flips > FLIP_WINDOW // 2:
+            (g0, t0), (g1, t1) = self.recent[0], self.recent[-1]
+            # a packing rattling in place (a jammed one: the jam window judges it) gains
+            # little strain; an unstable flow moves on at up to disp_max a step
+            moving = abs(g1 - g0) > 0.05 * FLIP_WINDOW * self.run.disp_max
+            if flips > MAX_FLIPS and moving:
                 return "failed", (f"unstable: the shear rate changed sign in {flips} of the "
                                   f"last {FLIP_WINDOW} steps (step {sim.steps}, strain "
                                   f"{sim.strain:.6g}): the time step is too long for the "
