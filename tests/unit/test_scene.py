@@ -65,7 +65,7 @@ def test_missing_optional_block_switches_term_off():
     assert scene.load(text + '[lubrication]\nmodel = "none"\n').lubrication is None
     from hpc_lfdem.params import pair_params
     p = pair_params(sc)
-    assert p[0] == 0 and p[4] == 0 and p[9] == 0
+    assert p.lubrication == 0 and p.contact == 0 and p.repulsion == 0
 
 
 def test_box_lengths_give_requested_phi():
