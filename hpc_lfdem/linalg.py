@@ -47,6 +47,11 @@ class Pattern:
         return keep, indptr, self.cols[keep], rowmap.astype(PETSc.IntType)
 
 
+class SolverError(RuntimeError):
+    """The linear solve failed (an iterative solver that did not converge). Collective: the
+    converged reason is the same on every rank."""
+
+
 class ResistanceSolver:
     """KSP + matrix for the resistance system, rebuilt when the pair pattern changes."""
 
@@ -127,8 +132,9 @@ class ResistanceSolver:
         self.ksp.solve(b, x)
         reason = self.ksp.getConvergedReason()
         if reason < 0:
-            raise RuntimeError(f"PETSc KSP did not converge (reason {reason}); "
-                               "check solver.options")
+            raise SolverError(f"the PETSc solve did not converge (KSP reason {reason}, "
+                              f"{self.ksp.getIterationNumber()} iterations); check "
+                              "solver.options (tolerance, iteration limit, preconditioner)")
         self.iterations = self.ksp.getIterationNumber()
         self.residual = self.ksp.getResidualNorm()
         out = x.getArray().reshape(-1, 3).copy()

@@ -31,6 +31,7 @@ from mpi4py import MPI
 
 from hpc_lfdem import guards
 from hpc_lfdem.io import checkpoint
+from hpc_lfdem.linalg import SolverError
 
 EXIT_OK, EXIT_INPUT, EXIT_FAILED, EXIT_WRITE, EXIT_STOPPED = 0, 2, 3, 74, 75
 STOP_SIGNALS = (signal.SIGTERM, signal.SIGINT, signal.SIGUSR1)
@@ -126,13 +127,17 @@ def run(sim, writer, loop: Loop, stop: StopSignals, quiet: bool = False) -> str:
     stopped = False
     last_rate = float("inf")
     watch = guards.Watch(sim.scene)
-    judged = None
+    judged, last_sol = None, None
     while not done(sim):
-        if abs(sim.strain) >= loop.next_snap:     # positions and velocities of one instant
-            writer.snapshot(sim.solve())
-            loop.next_snap += r.snapshot_every
-        sol = sim.step()
-        last_rate = sol.shear_rate
+        try:
+            if abs(sim.strain) >= loop.next_snap:     # positions and velocities of one instant
+                writer.snapshot(sim.solve())
+                loop.next_snap += r.snapshot_every
+            sol = sim.step()
+        except SolverError as exc:                # a guard too: stop with what is written
+            judged = "failed", f"{exc}, at step {sim.steps} (strain {sim.strain:.6g})"
+            break
+        last_rate, last_sol = sol.shear_rate, sol
         if (sim.steps - 1) % r.timeseries_every == 0 or sim.scene.flow.mode == "stress":
             writer.record(sol)
         now = time.perf_counter()
@@ -179,7 +184,11 @@ def run(sim, writer, loop: Loop, stop: StopSignals, quiet: bool = False) -> str:
     if final:
         loop.next_snap += r.snapshot_every
     reason = "" if final else ("stop" if stopped else outcome if judged else "end")
-    writer.snapshot(sim.solve(), reason=reason)
+    try:
+        writer.snapshot(sim.solve(), reason=reason)
+    except SolverError:       # the diagnostic snapshot without a solution: positions only
+        if last_sol is not None:
+            writer.snapshot(last_sol, reason=reason)
     writer.status, writer.status_message = outcome, loop.message
     write_checkpoint(sim, writer, loop, outcome)
     return outcome

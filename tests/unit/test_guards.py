@@ -99,3 +99,16 @@ def test_guard_criteria():
 def test_guard_keys_are_validated(key, value):
     with pytest.raises(scene.SceneError, match=key):
         scene.load(None, [f"{key}={value}"])
+
+
+def test_a_failed_solve_stops_with_a_message(tmp_path, capsys):
+    # an iterative solver allowed one iteration cannot converge: exit 3, status failed, the
+    # message names solver.options, and what was written before stays readable
+    code, out = run(tmp_path, "particles.N=100",
+                    'solver.options="-ksp_type cg -pc_type jacobi -ksp_max_it 1"')
+    assert code == 3
+    err = capsys.readouterr().err
+    assert "did not converge" in err and "solver.options" in err
+    with h5py.File(out) as f:
+        assert f.attrs["status"] == "failed"
+        assert "did not converge" in f.attrs["status_message"]
