@@ -140,3 +140,29 @@ def test_block_statistics_and_at_limit(tmp_path):
     assert stats["printed 3, off limit"][0] == 1
     assert stats["at-limit shown as 3"][0] == 0
     assert stats["z"][0] == pytest.approx(2 * 3 / 4)
+
+
+def test_pool_lfdem_means_and_both_errors(tmp_path):
+    """scripts/pool_lfdem.py on three hand-made tables in compare_lfdem's layout: the mean, the
+    spread between runs (s/√n), the pooled block error (√Σse²/n) and diff/σ from the larger."""
+    spec = importlib.util.spec_from_file_location("pool_lfdem", ROOT / "scripts" / "pool_lfdem.py")
+    mod = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(mod)
+    ours, ref = [10.0, 12.0, 14.0], [11.0, 11.5, 12.0]
+    paths = []
+    for k in range(3):
+        p = tmp_path / f"t{k}.txt"
+        p.write_text("# header\n" + f"{'observable':<22} {'hpc_lfdem':>21} {'LF-DEM':>21} diff\n"
+                     + f"{'eta':<22} {f'{ours[k]:.4g} ± 0.3':>21} {f'{ref[k]:.4g} ± 0.4':>21}"
+                     + "    +0.1\n" + f"{'frames':<22} {'101':>21} {'101':>21}\n")
+        paths.append(str(p))
+    rows = mod.pooled_rows([mod.read_table(p) for p in paths])
+    assert [r[0] for r in rows] == ["eta"]           # rows without errors are left out
+    _, (mo, ro, bo), (ml, rl, bl), d = rows[0]
+    assert mo == pytest.approx(12.0) and ml == pytest.approx(11.5)
+    assert ro == pytest.approx(2.0 / math.sqrt(3))            # s = 2
+    assert rl == pytest.approx(0.5 / math.sqrt(3))
+    assert bo == pytest.approx(math.sqrt(3 * 0.09) / 3) and bl == pytest.approx(math.sqrt(3 * 0.16) / 3)
+    assert d == pytest.approx(0.5 / math.hypot(ro, rl))        # both spreads exceed the blocks
+    assert mod.main(paths + ["--out", str(tmp_path / "pooled.txt")]) == 0
+    assert "eta" in (tmp_path / "pooled.txt").read_text()
