@@ -166,3 +166,26 @@ def test_pool_lfdem_means_and_both_errors(tmp_path):
     assert d == pytest.approx(0.5 / math.hypot(ro, rl))        # both spreads exceed the blocks
     assert mod.main(paths + ["--out", str(tmp_path / "pooled.txt")]) == 0
     assert "eta" in (tmp_path / "pooled.txt").read_text()
+
+
+def test_lfdem_inputs_give_both_codes_the_same_system(tmp_path):
+    """scripts/lfdem_inputs.py: LF-DEM's conf.dat (small particles first) and our conf.npz hold
+    the same particles, and our scene's box is LF-DEM's to round-off."""
+    from hpc_lfdem import scene
+    from hpc_lfdem.io import lfdem
+    out = tmp_path / "pt"
+    r = subprocess.run([sys.executable, str(ROOT / "scripts" / "lfdem_inputs.py"), str(out),
+                        "--N", "60", "--phi", "0.7", "--seed", "3", "--mu", "0.5",
+                        "--stress", "10"], capture_output=True, text=True, cwd=ROOT)
+    assert r.returncode == 0, r.stderr
+    pos, rad, (lx, ly) = lfdem.read_conf(str(out / "conf.dat"))
+    npz = np.load(out / "conf.npz")
+    np.testing.assert_array_equal(npz["position"], pos)
+    np.testing.assert_array_equal(npz["radius"], rad)
+    assert np.all(np.diff(rad) >= 0) and set(rad) == {1.0, 1.4}
+    sc = scene.load((out / "scene.toml").read_text())
+    assert sc.box_lengths() == pytest.approx((lx, ly), rel=1e-14)
+    assert sc.contact.mu == 0.5 and sc.flow.stress == 10.0
+    params = (out / "params.txt").read_text()
+    assert "mu_static = 0.5;" in params and "time_end = 6.0h;" in params
+    assert "-s 10.0r" in (out / "commands.sh").read_text()
