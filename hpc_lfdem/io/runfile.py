@@ -1,7 +1,8 @@
 """Writer of the run file. Rank 0 writes; every rank must call the methods (they gather).
 Rows are sorted by global id, so the file does not depend on the number of ranks. The file is
-open only while a write session runs (see RunWriter), so a run that dies keeps everything
-written up to its last session, and the file can be read while the run goes on."""
+open only while a write session runs (see RunWriter), so the file can be read while the run
+goes on; each session is crash-safe (io/journal.py), so a run that dies, even by kill -9,
+keeps everything written up to its last completed session."""
 from __future__ import annotations
 
 import datetime
@@ -17,6 +18,7 @@ import numpy as np
 from mpi4py import MPI
 
 import hpc_lfdem
+from hpc_lfdem.io import checkpoint, journal
 from hpc_lfdem.parallel.reduce import allmax, allsum, gather_sorted
 
 TIMESERIES = ("strain", "time", "dt", "shear_rate", "viscosity", "stress_total",
@@ -109,7 +111,6 @@ class WriteError(OSError):
 # Rows are kept in memory and written in one session every ROWS_PER_WRITE rows, at every
 # snapshot and checkpoint, and when the run loop asks (run_control: every few seconds).
 ROWS_PER_WRITE = 1024
-_ABANDONED: list = []      # files whose write failed: never closed, so HDF5 flushes nothing
 
 
 def _reserve(path: str, nbytes: int) -> None:
@@ -130,9 +131,10 @@ def _reserve(path: str, nbytes: int) -> None:
 class RunWriter:
     """The run file of one run. Rank 0 writes; every rank calls the methods (they gather and
     agree on failures). The file is opened only for each write session and closed after it,
-    with HDF5's file locking off, so other processes can open it while the run goes on and
-    a crash between sessions leaves it complete. A failing session raises WriteError on
-    every rank and leaves the file as the previous session closed it.
+    without HDF5's file locking, so other processes can open it while the run goes on.
+    Sessions are journaled (io/journal.py): a crash at any moment leaves the file as a
+    session left it (or a journal that the next session or a resume replays). A failing
+    session raises WriteError on every rank and leaves the file as the previous one did.
 
     `resume`: {'n_rows', 'n_snapshots'} of a checkpoint: continue in the existing file, cut
     back to those rows and snapshots (what was written after the checkpoint is repeated)."""
@@ -166,7 +168,12 @@ class RunWriter:
             raise FileExistsError(errno.EEXIST, f"{path} exists; choose another -o or pass "
                                   "--overwrite")
         os.makedirs(os.path.dirname(os.path.abspath(path)), exist_ok=True)
-        with h5py.File(path, "w", locking=False) as f:
+        # a previous run's checkpoints and journal must not be taken for this run's
+        for old in (*checkpoint.paths(path), path + journal.SUFFIX):
+            if os.path.exists(old):
+                os.remove(old)
+        # made aside and renamed: a run killed here leaves no half file to block a rerun
+        with h5py.File(path + ".new", "w", locking=False) as f:
             sc = f.create_group("scene")
             sc.attrs["text"] = sim.scene.text
             for k, v in sim.scene.flat().items():
@@ -181,11 +188,13 @@ class RunWriter:
                 ts.create_dataset(k, shape=(0,), maxshape=(None,), dtype="f8", chunks=(4096,))
             f.create_group("snapshots")
             self._stamp(f)
+        os.replace(path + ".new", path)
 
     def _reopen(self, path: str, resume: dict, prov: dict) -> None:
         n_rows, n_snap = int(resume["n_rows"]), int(resume["n_snapshots"])
+        journal.recover(path)                    # a session cut after its journal
         _reserve(path, 1 << 16)
-        with h5py.File(path, "r+", locking=False) as f:
+        with journal.Session(path) as f:
             ts = f["timeseries"]
             have = min(ts[k].shape[0] for k in TIMESERIES)
             if have < n_rows:
@@ -229,16 +238,12 @@ class RunWriter:
         worked. Collective."""
         err = None
         if self.comm.rank == 0:
-            f = None
             try:
                 _reserve(self.path, 2 * nbytes + (1 << 16))
-                f = h5py.File(self.path, "r+", locking=False)
-                fill(f)
-                self._stamp(f)
-                f.close()
+                with journal.Session(self.path) as f:   # all of it reaches the file, or none
+                    fill(f)
+                    self._stamp(f)
             except Exception as exc:                # noqa: BLE001 - reported to every rank
-                if f is not None and f.id.valid:
-                    _ABANDONED.append(f)             # never flushed: the file stays as it was
                 err = _describe(self.path, exc)
         err = self.comm.bcast(err, root=0)
         if err:
@@ -344,7 +349,7 @@ class RunWriter:
         if self.comm.rank != 0:
             return
         try:
-            with h5py.File(self.path, "r+", locking=False) as f:
+            with journal.Session(self.path) as f:
                 f.attrs["status"] = "failed"
                 f.attrs["heartbeat"] = time.time()
         except Exception:                           # noqa: BLE001
