@@ -127,6 +127,13 @@ def _differs(a, b) -> bool:
 
 
 def main(args: argparse.Namespace) -> int:
+    # caught from here on, set-up included: a signal during the set-up (checks, packing,
+    # pair lists, numba compilation) stops the run before its first step (run_control.run)
+    with run_control.StopSignals() as stop:
+        return _main(args, stop)
+
+
+def _main(args: argparse.Namespace, stop) -> int:
     comm = MPI.COMM_WORLD
     from petsc4py import PETSc  # noqa: F401 - PETSc's initialisation is collective: every
                                 # rank here, before rank 0 alone tries the solver options
@@ -177,22 +184,23 @@ def main(args: argparse.Namespace) -> int:
     if args.resume and comm.rank == 0 and not args.quiet:
         print(f"resuming {out} from {ck['path']} at strain {sim.strain:.4f}, step "
               f"{sim.steps} on {comm.size} ranks (checkpoint from {ck['ranks']})", flush=True)
-    with run_control.StopSignals() as stop:
-        try:
-            outcome = run_control.run(sim, writer, loop, stop, quiet=args.quiet)
-        except WriteError as exc:
-            run_control.report(f"hpc-lfdem run: error: {exc}; stopped at strain "
-                               f"{sim.strain:.4f} (step {sim.steps}); the run file holds "
-                               "everything up to its last write")
-            _abandon_on_exit()
-            return run_control.EXIT_WRITE
-        except Exception:
-            writer.mark_failed()             # then cli.abort_on_exception ends every rank
-            raise
+    try:
+        outcome = run_control.run(sim, writer, loop, stop, quiet=args.quiet)
+    except WriteError as exc:
+        run_control.report(f"hpc-lfdem run: error: {exc}; stopped at strain "
+                           f"{sim.strain:.4f} (step {sim.steps}); the run file holds "
+                           "everything up to its last write")
+        _abandon_on_exit()
+        return run_control.EXIT_WRITE
+    except Exception:
+        writer.mark_failed()             # then cli.abort_on_exception ends every rank
+        raise
     if outcome == "stopped":
         name = signal.Signals(stop.received).name if stop.received else "a signal"
-        run_control.report(f"hpc-lfdem run: stopped by {name} at strain {sim.strain:.4f} "
-                           f"(step {sim.steps}); final snapshot and checkpoint written; "
+        when = " during the set-up, before the first step" if loop.steps_done == 0 else ""
+        run_control.report(f"hpc-lfdem run: stopped by {name}{when} at strain "
+                           f"{sim.strain:.4f} (step {sim.steps}); final snapshot and "
+                           "checkpoint written; "
                            f"continue with: hpc-lfdem run --resume {out}")
         return run_control.EXIT_STOPPED
     if outcome == "failed":

@@ -68,6 +68,7 @@ class Loop:
     next_snap: float = 0.0
     next_ckpt: float = 0.0
     message: str = ""          # why the run ended, when the guards ended it (not saved)
+    steps_done: int = 0        # steps taken by this process (not saved)
 
     @classmethod
     def from_info(cls, info: dict) -> "Loop":
@@ -124,11 +125,14 @@ def run(sim, writer, loop: Loop, stop: StopSignals, quiet: bool = False) -> str:
     t0 = last = last_status = last_ckpt = time.perf_counter()
     steps0 = sim.steps
     flags = np.zeros(5, dtype=np.int32)
-    stopped = False
     last_rate = float("inf")
     watch = guards.Watch(sim.scene)
     judged, last_sol = None, None
-    while not done(sim):
+    # a signal during the set-up (caught since run_cli.main began) stops before any step
+    flags[0] = stop.received
+    comm.Allreduce(MPI.IN_PLACE, flags, op=MPI.MAX)
+    stopped = bool(flags[0])
+    while not stopped and not done(sim):
         try:
             if abs(sim.strain) >= loop.next_snap:     # positions and velocities of one instant
                 writer.snapshot(sim.solve())
@@ -173,6 +177,7 @@ def run(sim, writer, loop: Loop, stop: StopSignals, quiet: bool = False) -> str:
             print(f"strain {sim.strain:8.4f}  rate {sol.shear_rate:9.4g}  eta {visc:9.4g}  "
                   f"{rate:7.1f} steps/s  ETA {eta:7.0f} s  imbalance {sim.imbalance:.2f}",
                   flush=True)
+    loop.steps_done = sim.steps - steps0
     outcome = "stopped" if stopped else "finished"
     loop.message = ""
     if judged is not None:

@@ -50,6 +50,14 @@ def read_status(path: str, window: float = 0.2, tries: int = 5) -> dict:
             last = exc
             time.sleep(0.2)
     else:
+        if os.path.exists(path + ".journal"):     # io/journal.py: a session cut mid-way
+            return {"status": "dead", "strain": float("nan"), "target": float("nan"),
+                    "rows": 0, "snapshots": 0, "eta": float("nan"), "rate": float("nan"),
+                    "heartbeat_age": float("inf"), "host": "?", "pid": 0, "step": 0,
+                    "checkpoint": os.path.exists(path + ".ckpt")
+                    or os.path.exists(path + ".ckpt.prev"),
+                    "note": f"its last write was cut ({path}.journal); `hpc-lfdem run "
+                            f"--resume {path}` finishes it"}
         raise ValueError(f"{path}: cannot open ({last})")
     st = str(a.get("status", "unknown"))
     beat = float(a.get("heartbeat", 0.0))
@@ -87,7 +95,9 @@ def main(args) -> int:
         print(f"hpc-lfdem status: error: {exc}", file=sys.stderr)
         return 2
     note = ""
-    if s["status"] == "dead":
+    if s.get("note"):
+        note = " (" + s["note"] + ")"
+    elif s["status"] == "dead":
         note = (f" (says running, but no heartbeat for {s['heartbeat_age']:.0f} s; pid "
                 f"{s['pid']} on {s['host']}); resume with --resume")
     elif s["status"] == "stopped":

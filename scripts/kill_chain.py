@@ -2,9 +2,12 @@
 and does the chain end with the uninterrupted run?
 
 One reference run to --steps steps, then a chain on the same scene: start the run, SIGKILL it
-after a random delay, check the run file, resume, SIGKILL again, ..., --kills times, then let
-the last resume finish. Snapshots are written every step (the write sessions are frequent, so
-many kills land inside one). After each kill:
+at a random moment, check the run file, resume, SIGKILL again, ..., --kills times, then let
+the last resume finish. A kill comes, with probability --setup, at a random moment of the
+start-up (imports, set-up, before the run file changes), else at a random moment within
+--window seconds after the run file first changed (the resume's cut-back or the new file),
+so the machine's speed does not decide where kills land. Snapshots are written every step,
+so write sessions are frequent and many kills land inside one. After each kill:
   opens    the run file opens with plain h5py (before anything repairs it)
   prefix   every time-series row and every snapshot in it equals the reference's, bit for bit
            (one rank: a resume is bitwise), and it holds at least the checkpoint's rows
@@ -27,6 +30,7 @@ import h5py
 import numpy as np
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+sys.path.insert(0, ROOT)                 # this checkout's hpc_lfdem, as the runs use
 SNAP_KEYS = ("position", "radius", "velocity", "omega", "contact_i", "contact_j",
              "contact_state", "force_normal", "force_tangential")
 
@@ -91,15 +95,47 @@ def checkpoint_rows(path: str) -> int:
         return -1                                   # none yet
 
 
+def _stamp(path: str):
+    try:
+        st = os.stat(path)
+        return st.st_mtime_ns, st.st_size
+    except FileNotFoundError:
+        return None
+
+
+def kill_moment(proc, path, rng, a):
+    """Wait for the moment to kill: ('set-up' | 'writing', seconds), or (None, 0) when the
+    run ended first."""
+    t0, before = time.time(), _stamp(path)
+    if rng.random() < a.setup:                     # during the start-up
+        delay = rng.uniform(0.0, 3.0)
+        while time.time() < t0 + delay:
+            if proc.poll() is not None:
+                return None, 0.0
+            if _stamp(path) != before:
+                return "set-up (ended)", time.time() - t0
+            time.sleep(0.002)
+        return "set-up", delay
+    while _stamp(path) == before:                 # until this process writes
+        if proc.poll() is not None:
+            return None, 0.0
+        time.sleep(0.002)
+    delay = rng.uniform(0.0, a.window)
+    try:
+        proc.wait(timeout=delay)
+        return None, 0.0
+    except subprocess.TimeoutExpired:
+        return "writing", delay
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--kills", type=int, default=20)
     ap.add_argument("--steps", type=int, default=400)
     ap.add_argument("--out", default="kill_chain")
     ap.add_argument("--seed", type=int, default=1)
-    ap.add_argument("--delay", type=float, nargs=2, default=(1.0, 8.0),
-                    help="kills come uniformly in [A, B] seconds after the start (start-up "
-                    "takes ~2-4 s: the early ones hit the set-up)")
+    ap.add_argument("--window", type=float, default=1.0)
+    ap.add_argument("--setup", type=float, default=0.2)
     a = ap.parse_args(argv)
     rng = random.Random(a.seed)
     os.makedirs(a.out, exist_ok=True)
@@ -112,7 +148,7 @@ def main(argv=None) -> int:
     for p in (path, path + ".ckpt", path + ".ckpt.prev"):
         if os.path.exists(p):
             os.remove(p)
-    bad = unopenable = 0
+    bad = unopenable = pending = 0
     kills = 0
     while True:
         rows = checkpoint_rows(path)
@@ -123,29 +159,37 @@ def main(argv=None) -> int:
         if kills == a.kills:
             _, err = proc.communicate(timeout=600)
             break
-        delay = rng.uniform(*a.delay)
-        try:
-            proc.wait(timeout=delay)
+        where, delay = kill_moment(proc, path, rng, a)
+        if where is None:
+            _, err = proc.communicate()
             print(f"kill {kills + 1}: the run ended by itself (code {proc.returncode}) "
-                  "before the kill; --steps too small", flush=True)
-            return 1
-        except subprocess.TimeoutExpired:
-            proc.send_signal(signal.SIGKILL)
-            proc.communicate()
+                  "before the kill", flush=True)
+            break
+        proc.send_signal(signal.SIGKILL)
+        proc.communicate()
         kills += 1
         if not os.path.exists(path):
-            print(f"kill {kills}: at {delay:.2f} s, no run file yet", flush=True)
+            print(f"kill {kills}: {where} +{delay:.2f} s, no run file yet", flush=True)
             continue
         need = max(checkpoint_rows(path), 0)
         why = check_prefix(path, ref, need)
-        bad += bool(why)
         unopenable += why.startswith("does not open")
-        print(f"kill {kills}: at {delay:.2f} s, checkpoint {need} rows: " + (why or "ok"),
-              flush=True)
+        if os.path.exists(path + ".journal"):     # cut after its journal: what resume does
+            pending += 1
+            from hpc_lfdem.io import journal
+            journal.recover(path)
+            why = (why + "; after recover: " if why else "journal replayed: ") + \
+                (check_prefix(path, ref, need) or "ok")
+        bad += bool(why) and not why.endswith("ok")
+        print(f"kill {kills}: {where} +{delay:.2f} s, checkpoint {need} rows: "
+              + (why or "ok"), flush=True)
+    if proc.returncode is None:
+        _, err = proc.communicate(timeout=600)
     final = check_prefix(path, ref, a.steps) if proc.returncode == 0 else \
         f"last resume exited {proc.returncode}: {err.strip()[-300:]}"
-    print(f"end: {final or 'equals the reference'}; {kills} kills, {bad} damaged files "
-          f"({unopenable} not openable)", flush=True)
+    print(f"end: {final or 'equals the reference'}; {kills} kills, {bad} damaged files, "
+          f"{unopenable} not openable before recovery, {pending} journals replayed",
+          flush=True)
     return 0 if not bad and not final else 1
 
 

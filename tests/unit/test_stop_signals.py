@@ -1,8 +1,8 @@
 """Stop signals and kill -9: SIGTERM, SIGINT and SIGUSR1 stop a one-rank run at a step
 boundary with a final snapshot and checkpoint, exit code 75 and one message; SIGUSR1 and
 SIGTERM sent to mpirun do the same on two ranks (mpirun itself reports 1 after its own
-SIGTERM, Open MPI's rule); a run killed with SIGKILL resumes from its last checkpoint with a
-time series that has no gap and no duplicate."""
+SIGTERM, Open MPI's rule); a signal during the set-up stops the run before its first step,
+with the same code and a run file that --resume continues (kill -9: test_kill_9.py)."""
 from __future__ import annotations
 
 import os
@@ -85,21 +85,82 @@ def test_signal_to_mpirun_stops_two_ranks(tmp_path, sig):
     check_stopped(out)
 
 
-def test_kill_9_then_resume_continues_without_gap(tmp_path):
-    out = tmp_path / "run.h5"
-    proc = start(out, extra=["--set", "run.max_steps=400"])
-    wait_for_checkpoint(proc, out)
-    time.sleep(0.5)
-    proc.kill()
-    proc.communicate(timeout=30)
+def caught(pid, sig):
+    """True when process `pid` has a handler for `sig` (Linux: SigCgt in /proc)."""
+    with open(f"/proc/{pid}/status") as fh:
+        for line in fh:
+            if line.startswith("SigCgt:"):
+                return bool(int(line.split()[1], 16) >> (sig - 1) & 1)
+    return False
+
+
+def children(pid):
+    out = []
+    for d in os.listdir("/proc"):
+        try:
+            with open(f"/proc/{d}/stat") as fh:
+                if d.isdigit() and int(fh.read().rsplit(")", 1)[1].split()[1]) == pid:
+                    out.append(int(d))
+        except (OSError, ValueError, IndexError):
+            pass
+    return out
+
+
+def signal_in_setup(proc, out, sig, ranks=()):
+    """Send `sig` to proc once its ranks (proc itself, or `ranks()`) catch SIGTERM, i.e. as
+    soon as `run` has begun, while the set-up still runs (no run file yet)."""
+    deadline = time.time() + 120
+    while time.time() < deadline:
+        assert proc.poll() is None, proc.communicate()
+        pids = ranks() if ranks else [proc.pid]
+        if pids and all(caught(p, signal.SIGTERM) for p in pids):
+            break
+        time.sleep(0.005)
+    assert not os.path.exists(out), "the set-up was over before the signal"
+    proc.send_signal(sig)
+    _, err = proc.communicate(timeout=180)
+    assert proc.returncode == 75, err
+    assert "Traceback" not in err and "MPI_ABORT" not in err
+    assert (f"stopped by {signal.Signals(sig).name} during the set-up, before the first "
+            "step") in err
+    with h5py.File(out, "r") as f:                # a run file --resume takes
+        assert f.attrs["status"] == "stopped" and f["timeseries/strain"].shape == (0,)
+        assert [f["snapshots"][k].attrs["step"] for k in f["snapshots"]] == [0]
+    from hpc_lfdem.io import checkpoint
+    _, ck = checkpoint.latest(str(out))
+    assert ck["scalars"]["steps"] == 0 and ck["run"]["outcome"] == "stopped"
+
+
+@pytest.mark.skipif(not os.path.exists("/proc/self/status"), reason="needs /proc")
+def test_sigint_during_setup_stops_before_the_first_step_and_resumes(tmp_path):
+    """SIGINT (Ctrl-C) while the set-up runs: no traceback, exit 75, a run file at step 0
+    with its checkpoint; the resumed run equals the uninterrupted one bit for bit."""
+    out, ref = tmp_path / "run.h5", tmp_path / "ref.h5"
+    steps = ["--set", "run.max_steps=30"]
+    signal_in_setup(start(out, extra=steps), out, signal.SIGINT)
     res = subprocess.run([sys.executable, "-m", "hpc_lfdem.cli", "run", "--resume", str(out),
                           "--quiet"], cwd=ROOT, env=env(), capture_output=True, text=True,
                          timeout=300)
     assert res.returncode == 0, res.stderr
-    with h5py.File(out, "r") as f:
-        t = f["timeseries/time"][()]
-        assert f.attrs["status"] == "finished"
-        assert len(t) == 400 and np.all(np.diff(t) > 0)
-        assert np.allclose(np.cumsum(f["timeseries/dt"][()]), t, rtol=1e-12)
-        steps = [f["snapshots"][k].attrs["step"] for k in sorted(f["snapshots"])]
-        assert np.all(np.diff(steps) > 0)
+    p = start(ref, extra=steps)
+    assert p.wait(timeout=300) == 0, p.communicate()
+    with h5py.File(out, "r") as a, h5py.File(ref, "r") as b:
+        assert a["timeseries/strain"].shape == (30,)
+        for k in a["timeseries"]:
+            if k != "wall":
+                assert np.array_equal(a["timeseries"][k][()], b["timeseries"][k][()],
+                                      equal_nan=True), k
+        assert sorted(a["snapshots"]) == sorted(b["snapshots"])
+        for s in b["snapshots"]:
+            for k in ("position", "velocity", "contact_i", "force_tangential"):
+                assert np.array_equal(a["snapshots"][s][k][()], b["snapshots"][s][k][()])
+
+
+@pytest.mark.skipif(shutil.which("mpirun") is None or not os.path.exists("/proc/self/status"),
+                    reason="needs mpirun and /proc")
+def test_sigusr1_to_mpirun_during_setup_two_ranks(tmp_path):
+    out = tmp_path / "run.h5"
+    proc = start(out, launcher=("mpirun", "-n", "2", "--oversubscribe"))
+    signal_in_setup(proc, out, signal.SIGUSR1,
+                    ranks=lambda: [c for c in children(proc.pid)
+                                   if "hpc_lfdem" in open(f"/proc/{c}/cmdline").read()])
