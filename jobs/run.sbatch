@@ -58,10 +58,13 @@ if [ -e "$RUN.ckpt" ] || [ -e "$RUN.ckpt.prev" ]; then
 else
   ARGS=("$SCENE" -o "$RUN" "$@")
 fi
-SRUN=${SRUN:-srun --cpu-bind=cores}
+SRUN=${SRUN:-srun --cpu-bind=cores}     # or SRUN=mpirun (Open MPI's launcher, same codes)
 
 # srun starts the MPI ranks (PMI/PMIx); --cpu-bind=cores pins one rank per core. It runs in
 # the background so that this shell can catch SLURM's USR1 and pass it on to the ranks.
+# Always as USR1, also for a TERM: srun and mpirun forward USR1 to every rank and report the
+# ranks' code (75); mpirun cannot forward TERM: it kills the ranks 1 s after its own TERM
+# and reports 1 (docs/format.md, "Launchers").
 $SRUN "$PYTHON" -m mpi4py -m hpc_lfdem.cli run "${ARGS[@]}" &
 child=$!
 trap 'echo "USR1/TERM: stopping the run"; kill -USR1 $child 2>/dev/null' USR1 TERM
