@@ -1,0 +1,33 @@
+"""Known-answer data for the collapse code: field-scaling data with known φ_c, β, γ and h,
+noise and errors. Used by the tests and scripts/coverage_collapse.py."""
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+FIELD_TRUTH = dict(phi_c=0.78, beta=0.3, gamma=1.4, log_h1=math.log(0.3), log_h2=math.log(0.1))
+
+
+def field_data(rng, noise: float = 0.02, points: int = 25, aligned: bool = False):
+    """m = h^{β/Δ} G(x), χ = h^{−γ/Δ} K(x), x = (φ − φ_c) h^{−1/Δ}, Δ = β + γ, for h = 1,
+    0.3, 0.1; G(x) = ((x + √(x² + 1))/2)^0.8, K(x) = 1/(1 + x²); each curve on `points`
+    values of x spanning [−2, 2], with relative Gaussian noise `noise` (errors the noise's
+    standard deviation, exact). aligned=False shifts each curve's grid by a random fraction
+    of its spacing: with aligned grids every curve's points fall on the same x at the true
+    parameters only, which favours the truth in the collapse quality and hides the straight
+    line interpolation's bias. Returns (data, truth) with truth as FIELD_TRUTH's values."""
+    t = FIELD_TRUTH
+    beta, gamma, pc = t["beta"], t["gamma"], t["phi_c"]
+    delta = beta + gamma
+    grid = np.linspace(-2, 2, points)
+    data = []
+    for h in (1.0, math.exp(t["log_h1"]), math.exp(t["log_h2"])):
+        x = grid if aligned else grid + rng.uniform(0.0, grid[1] - grid[0]) - 0.5 * (grid[1] - grid[0])
+        phi = pc + h ** (1 / delta) * x
+        m = h ** (beta / delta) * (0.5 * (x + np.sqrt(x**2 + 1))) ** 0.8
+        chi = h ** (-gamma / delta) / (1 + x**2)
+        data.append(dict(phi=phi, m=m * (1 + noise * rng.standard_normal(x.size)),
+                         m_err=noise * m, chi=chi * (1 + noise * rng.standard_normal(x.size)),
+                         chi_err=noise * chi))
+    return data, tuple(t.values())
