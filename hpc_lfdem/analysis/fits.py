@@ -424,13 +424,19 @@ def _master_model(make_groups, p, data):
 
 
 def _redraw(data, rng):
-    """Data sets with m and χ redrawn within their errors (parametric bootstrap)."""
+    """Data sets with m and χ redrawn within their errors (parametric bootstrap), with the
+    correlation m_chi_corr (per point) between the two where a data set gives it: m and χ
+    measured on the same snapshots are not independent (on the 2D Ising data r ≈ 0.99)."""
     out = []
     for d in data:
         e = dict(d)
-        for key in ("m", "chi"):
-            if d.get(key) is not None:
-                e[key] = d[key] + d[key + "_err"] * rng.standard_normal(d[key].size)
+        z = {k: rng.standard_normal(d[k].size) for k in ("m", "chi") if d.get(k) is not None}
+        r = d.get("m_chi_corr")
+        if r is not None and len(z) == 2:
+            r = np.clip(np.nan_to_num(np.asarray(r, float)), -1.0, 1.0)
+            z["chi"] = r * z["m"] + np.sqrt(1.0 - r * r) * z["chi"]
+        for key, zk in z.items():
+            e[key] = d[key] + d[key + "_err"] * zk
         out.append(e)
     return out
 

@@ -65,10 +65,11 @@ def magnetisation_series(L: int, temperature: float, n_meas: int, n_therm: int =
 
 def measure(L: int, temperatures, n_meas: int, seed: int = 0, connected: bool = True) -> dict:
     """m = ⟨|M|/N⟩ and χ = N (⟨m²⟩ − ⟨|m|⟩²)/T (connected; else N ⟨m²⟩/T) at each
-    temperature, with errors (statistics.mean_error, variance_error). Returns dict L, T, m,
-    m_err, chi, chi_err."""
+    temperature, with errors (statistics.mean_error, variance_error) and the correlation of
+    the m and χ estimates (statistics.correlation_of_means: they come from one series; about
+    0.99 for the non-connected χ). Returns dict L, T, m, m_err, chi, chi_err, m_chi_corr."""
     from hpc_lfdem.analysis import statistics as st
-    out = {k: [] for k in ("m", "m_err", "chi", "chi_err")}
+    out = {k: [] for k in ("m", "m_err", "chi", "chi_err", "m_chi_corr")}
     for k, t in enumerate(temperatures):
         s = magnetisation_series(L, t, n_meas, seed=seed * 1000 + k + 1)
         e = st.mean_error(s)
@@ -77,6 +78,8 @@ def measure(L: int, temperatures, n_meas: int, seed: int = 0, connected: bool = 
         out["m_err"].append(e.error)
         out["chi"].append(L * L * v.value / t)
         out["chi_err"].append(L * L * v.error / t)
+        out["m_chi_corr"].append(st.correlation_of_means(
+            s, (s - s.mean())**2 if connected else s**2))
     res = {k: np.array(v) for k, v in out.items()}
     res.update(L=L, T=np.asarray(temperatures, float))
     return res

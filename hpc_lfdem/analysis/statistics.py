@@ -179,6 +179,24 @@ def variance_error(x: np.ndarray, block: int | None = None) -> Estimate:
     return Estimate(float(x.var(ddof=1)), err, float(b), x.size, k >= 10)
 
 
+def correlation_of_means(a: np.ndarray, b: np.ndarray, block: int | None = None) -> float:
+    """Correlation coefficient between the means of two series sampled together (a_t, b_t
+    from the same snapshots): that of their block means (block: `block_size` of both
+    series' larger, unless given; needs ≥ 3 blocks, else nan). The variance of a series
+    fluctuates with the mean of (x − x̄)², so corr(mean, variance) is
+    correlation_of_means(x, (x − x̄)²)."""
+    a, b = np.asarray(a, float), np.asarray(b, float)
+    bl = block or max(block_size(a), block_size(b))
+    k = a.size // bl
+    if k < 3:
+        return float("nan")
+    am = a[:k * bl].reshape(k, bl).mean(axis=1)
+    bm = b[:k * bl].reshape(k, bl).mean(axis=1)
+    if am.std() == 0 or bm.std() == 0:
+        return 0.0
+    return float(np.corrcoef(am, bm)[0, 1])
+
+
 def combine(values, errors, weights=None) -> tuple[float, float, float]:
     """Independent estimates of one quantity (e.g. one per seed) combined: weighted mean,
     its error, and χ²/dof of the estimates about it (≈ 1 when the errors are right; NaN for a
