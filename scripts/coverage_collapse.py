@@ -33,6 +33,9 @@ def main():
     ap.add_argument("--points", type=int, default=25)
     ap.add_argument("--noise", type=float, default=0.02)
     ap.add_argument("--aligned", action="store_true")
+    ap.add_argument("--corr", type=float, default=0.0, help="m–χ noise correlation")
+    ap.add_argument("--ignore-corr", action="store_true",
+                    help="do not tell the fit the correlation (m and χ redrawn independently)")
     ap.add_argument("--json", help="write the estimates and errors here")
     a = ap.parse_args()
     names = list(synthetic.FIELD_TRUTH)
@@ -40,7 +43,11 @@ def main():
     est, err = [], []
     t0 = time.time()
     for s in range(a.first_seed, a.first_seed + a.seeds):
-        data, _ = synthetic.field_data(np.random.default_rng(s), a.noise, a.points, a.aligned)
+        data, _ = synthetic.field_data(np.random.default_rng(s), a.noise, a.points, a.aligned,
+                                       a.corr)
+        if a.ignore_corr:
+            for d in data:
+                d.pop("m_chi_corr")
         f = fits.field_collapse(data, P0, n_boot=a.boot, seed=s, order=a.order,
                                 bootstrap=a.bootstrap)
         est.append([f.params[k] for k in names])

@@ -9,14 +9,17 @@ import numpy as np
 FIELD_TRUTH = dict(phi_c=0.78, beta=0.3, gamma=1.4, log_h1=math.log(0.3), log_h2=math.log(0.1))
 
 
-def field_data(rng, noise: float = 0.02, points: int = 25, aligned: bool = False):
+def field_data(rng, noise: float = 0.02, points: int = 25, aligned: bool = False,
+               corr: float = 0.0):
     """m = h^{β/Δ} G(x), χ = h^{−γ/Δ} K(x), x = (φ − φ_c) h^{−1/Δ}, Δ = β + γ, for h = 1,
     0.3, 0.1; G(x) = ((x + √(x² + 1))/2)^0.8, K(x) = 1/(1 + x²); each curve on `points`
     values of x spanning [−2, 2], with relative Gaussian noise `noise` (errors the noise's
     standard deviation, exact). aligned=False shifts each curve's grid by a random fraction
     of its spacing: with aligned grids every curve's points fall on the same x at the true
     parameters only, which favours the truth in the collapse quality and hides the straight
-    line interpolation's bias. Returns (data, truth) with truth as FIELD_TRUTH's values."""
+    line interpolation's bias. corr: the correlation of the m and χ noise at each point (as
+    for m and χ measured on the same snapshots), given to the fits as m_chi_corr.
+    Returns (data, truth) with truth as FIELD_TRUTH's values."""
     t = FIELD_TRUTH
     beta, gamma, pc = t["beta"], t["gamma"], t["phi_c"]
     delta = beta + gamma
@@ -27,7 +30,9 @@ def field_data(rng, noise: float = 0.02, points: int = 25, aligned: bool = False
         phi = pc + h ** (1 / delta) * x
         m = h ** (beta / delta) * (0.5 * (x + np.sqrt(x**2 + 1))) ** 0.8
         chi = h ** (-gamma / delta) / (1 + x**2)
-        data.append(dict(phi=phi, m=m * (1 + noise * rng.standard_normal(x.size)),
-                         m_err=noise * m, chi=chi * (1 + noise * rng.standard_normal(x.size)),
-                         chi_err=noise * chi))
+        zm, zc = rng.standard_normal((2, x.size))
+        zc = corr * zm + math.sqrt(1 - corr**2) * zc
+        data.append(dict(phi=phi, m=m * (1 + noise * zm), m_err=noise * m,
+                         chi=chi * (1 + noise * zc), chi_err=noise * chi,
+                         m_chi_corr=np.full(x.size, corr)))
     return data, tuple(t.values())

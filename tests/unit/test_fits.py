@@ -190,3 +190,17 @@ def test_ising_finite_size_collapse_more_statistics():
     # at this precision (β to ±0.0009) the corrections to scaling left by L = 16, which the
     # narrow-window systematic does not fully catch, were measured at ~2.1 errors: k = 3
     _check_ising(f, k=3)
+
+
+def test_redraw_keeps_the_m_chi_correlation():
+    """m and χ from the same snapshots: the bootstrap redraws them with m_chi_corr (0.9 here,
+    4000 points: the sample correlation has sd ~0.003), independently without it."""
+    n = 4000
+    d = dict(m=np.zeros(n), m_err=np.ones(n), chi=np.zeros(n), chi_err=np.full(n, 2.0),
+             m_chi_corr=np.full(n, 0.9))
+    e = fits._redraw([d], np.random.default_rng(0))[0]
+    assert np.corrcoef(e["m"], e["chi"])[0, 1] == pytest.approx(0.9, abs=0.015)
+    assert np.std(e["chi"]) == pytest.approx(2.0, rel=0.05)
+    d.pop("m_chi_corr")
+    e = fits._redraw([d], np.random.default_rng(0))[0]
+    assert abs(np.corrcoef(e["m"], e["chi"])[0, 1]) < 0.05

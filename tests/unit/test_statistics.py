@@ -114,3 +114,18 @@ def test_combine_single_and_empty():
     m, e, _ = st.combine([1.0, 3.0], [1.0, 1.0])
     assert m == 2.0 and e == pytest.approx(1 / math.sqrt(2))
     assert math.isnan(st.combine([], [])[0])
+
+
+def test_correlation_of_means_of_two_series_sampled_together():
+    """a = x, b = x + w with x AR(1) (τ = 9) and w white noise of variance τ·var(x): the means
+    have equal variances from x and w, so correlation 1/√2, while the series themselves
+    correlate at 1/√(1 + τ) ≈ 0.32. Over 40 replicas the mean estimate is within 0.03 of
+    1/√2 (one estimate from ~200 blocks has sd ~0.04, the mean ~0.007); b independent of a
+    gives ~0."""
+    x = ar1(40, 20_000, 11)
+    w = np.random.default_rng(12).standard_normal(x.shape) * math.sqrt(TAU * VAR)
+    r = [st.correlation_of_means(a, a + b) for a, b in zip(x, w)]
+    assert abs(np.mean(r) - 1 / math.sqrt(2)) < 0.03, np.mean(r)
+    r0 = [st.correlation_of_means(a, b) for a, b in zip(x, w)]
+    assert abs(np.mean(r0)) < 0.03
+    assert math.isnan(st.correlation_of_means(x[0][:20], w[0][:20], block=10))
