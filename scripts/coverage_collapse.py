@@ -8,7 +8,7 @@ deviation and the fraction within 1 and 2 errors (binomial sd in brackets). With
 bootstrap replicas a correct error is itself uncertain, so the pulls follow Student's t
 with n_boot − 1 degrees of freedom; its coverage is printed as the expectation.
 
-    python scripts/coverage_collapse.py --seeds 100 --boot 16 --order 2 --bootstrap model
+    python scripts/coverage_collapse.py --seeds 100 --boot 16 --corr 0.9
 """
 import argparse
 import json
@@ -28,8 +28,6 @@ def main():
     ap.add_argument("--seeds", type=int, default=100)
     ap.add_argument("--first-seed", type=int, default=1000)
     ap.add_argument("--boot", type=int, default=16)
-    ap.add_argument("--order", type=int, default=2)
-    ap.add_argument("--bootstrap", default="model", choices=("model", "data"))
     ap.add_argument("--points", type=int, default=25)
     ap.add_argument("--noise", type=float, default=0.02)
     ap.add_argument("--aligned", action="store_true")
@@ -48,8 +46,7 @@ def main():
         if a.ignore_corr:
             for d in data:
                 d.pop("m_chi_corr")
-        f = fits.field_collapse(data, P0, n_boot=a.boot, seed=s, order=a.order,
-                                bootstrap=a.bootstrap)
+        f = fits.field_collapse(data, P0, n_boot=a.boot, seed=s)
         est.append([f.params[k] for k in names])
         err.append([f.errors[k] for k in names])
     est, err = np.array(est), np.array(err)

@@ -202,59 +202,39 @@ def delta_exponent(beta: Fit, gamma: Fit, beta_key: str = "beta",
 # ---------------------------------------------------------------- collapse
 
 @numba.njit(cache=True)
-def _hh_sum(x, y, dy, start, order):
+def _hh_sum(x, y, dy, start):
     """Σ (y − Y)²/(dy² + dY²) and the number of terms, over curves k = start[k]..start[k+1]
-    (each sorted by x); order 1: a straight line through the two bracketing points of every
-    other curve, order 2: a parabola through up to four (the bracket and one more on each
-    side); see collapse_quality."""
+    (each sorted by x); see collapse_quality."""
     n_sets = start.size - 1
     total = 0.0
     count = 0
     for p in range(n_sets):
         for i in range(start[p], start[p + 1]):
             x0 = x[i]
-            # weighted normal equations of the local polynomial in u = x − x0: Y = c0
-            s0 = s1 = s2 = s3 = s4 = t0 = t1 = t2 = 0.0
+            K = Kx = Ky = Kxx = Kxy = 0.0
             m = 0
             for q in range(n_sets):
                 a, b = start[q], start[q + 1]
-                if q == p or b - a < order + 1 or x0 < x[a] or x0 >= x[b - 1]:
+                if q == p or b - a < 2 or x0 < x[a] or x0 >= x[b - 1]:
                     continue
                 j = np.searchsorted(x[a:b], x0, side="right") + a   # x[j-1] <= x0 < x[j]
-                lo, hi = j - 1, j + 1
-                if order == 2:
-                    lo, hi = max(a, j - 2), min(b, j + 2)
-                for k in range(lo, hi):
+                for k in (j - 1, j):
                     if not dy[k] > 0.0:        # a point without an error cannot weigh
                         continue
                     w = 1.0 / (dy[k] * dy[k])
-                    u = x[k] - x0
-                    s0 += w
-                    s1 += w * u
-                    s2 += w * u * u
-                    s3 += w * u * u * u
-                    s4 += w * u * u * u * u
-                    t0 += w * y[k]
-                    t1 += w * u * y[k]
-                    t2 += w * u * u * y[k]
+                    K += w
+                    Kx += w * x[k]
+                    Ky += w * y[k]
+                    Kxx += w * x[k] * x[k]
+                    Kxy += w * x[k] * y[k]
                     m += 1
-            if m < order + 1:
+            if m < 2:
                 continue
-            if order == 1:
-                det = s0 * s2 - s1 * s1
-                if det <= 1e-12 * s0 * s2:
-                    continue
-                yfit = (s2 * t0 - s1 * t1) / det
-                dy2 = s2 / det
-            else:
-                c00 = s2 * s4 - s3 * s3
-                c01 = s2 * s3 - s1 * s4
-                c02 = s1 * s3 - s2 * s2
-                det = s0 * c00 + s1 * c01 + s2 * c02
-                if det <= 1e-10 * s0 * s2 * s4:
-                    continue
-                yfit = (c00 * t0 + c01 * t1 + c02 * t2) / det
-                dy2 = c00 / det
+            det = K * Kxx - Kx * Kx
+            if det <= 1e-12 * K * Kxx:
+                continue
+            yfit = (Kxx * Ky - Kx * Kxy) / det + (K * Kxy - Kx * Ky) / det * x0
+            dy2 = (Kxx - 2.0 * x0 * Kx + x0 * x0 * K) / det
             r = y[i] - yfit
             var = dy[i] * dy[i] + dy2
             if not var > 0.0:
@@ -264,16 +244,12 @@ def _hh_sum(x, y, dy, start, order):
     return total, count
 
 
-def collapse_quality(sets, order: int = 2) -> tuple[float, int]:
+def collapse_quality(sets) -> tuple[float, int]:
     """Houdayer–Hartmann quality of a collapse: sets is a list of (x, y, dy) arrays (one per
-    curve). For each point, the points of every *other* curve around its x are gathered and
-    a weighted local polynomial through them (weights 1/dy²) gives the master curve Y and
-    its error dY there; S = (1/N) Σ (y − Y)² / (dy² + dY²) over the N points with
-    neighbours on at least one other curve (≈ 1 for a collapse within the errors).
-    order 1 is Houdayer and Hartmann's: a straight line through the two bracketing points
-    of each curve. order 2 (the default) fits a parabola through the bracket and one more
-    point on each side (up to four per curve). The line's interpolation error, about
-    Y″Δx²/8 for a point spacing Δx, biases the collapse (ORDER_NOTE).
+    curve). For each point, the two points of every *other* curve bracketing its x are
+    gathered and a weighted straight line through them (weights 1/dy²) gives the master
+    curve Y and its error dY there; S = (1/N) Σ (y − Y)² / (dy² + dY²) over the N points
+    with neighbours on at least one other curve (≈ 1 for a collapse within the errors).
     Returns (S, N); (inf, 0) without any overlap."""
     xs, ys, ds, start = [], [], [], [0]
     for x, y, dy in sets:
@@ -285,20 +261,18 @@ def collapse_quality(sets, order: int = 2) -> tuple[float, int]:
         start.append(start[-1] + x.size)
     if len(xs) < 2:
         return float("inf"), 0
-    if order not in (1, 2):
-        raise ValueError("collapse_quality: order must be 1 or 2")
     total, count = _hh_sum(np.concatenate(xs), np.concatenate(ys), np.concatenate(ds),
-                           np.array(start, np.int64), order)
+                           np.array(start, np.int64))
     return (total / count if count else float("inf")), int(count)
 
 
-def joint_quality(groups: dict, order: int = 2) -> tuple[float, int]:
+def joint_quality(groups: dict) -> tuple[float, int]:
     """S of several observables collapsed at once: groups maps an observable's name to its
     list of (x, y, dy) curves; each is collapsed on its own and S is the mean over all points
     (N·S summed). Returns (S, N); (inf, 0) when some observable has no overlap."""
     tot, cnt = 0.0, 0
     for sets in groups.values():
-        s, n = collapse_quality(sets, order)
+        s, n = collapse_quality(sets)
         if n == 0 or not np.isfinite(s):
             return float("inf"), 0
         tot += s * n
@@ -326,7 +300,7 @@ def _minimise(objective, p0, steps, restart: bool = True):
 
 
 def collapse(make_groups, p0, steps, names, data=None, n_boot: int = 0, resample=None,
-             seed: int = 0, order: int = 2, bootstrap: str = "model") -> Fit:
+             seed: int = 0) -> Fit:
     """Minimise S = joint_quality(make_groups(params, data)) over params (Nelder–Mead from
     p0, or from each row of a 2-D p0 keeping the lowest S; initial steps `steps`). make_groups(params, data) -> {observable: [(x, y, dy), ...]}.
     Errors: with n_boot > 0 (the default of the wrappers), the standard deviation of the
@@ -339,14 +313,14 @@ def collapse(make_groups, p0, steps, names, data=None, n_boot: int = 0, resample
     as a rough guide. The curvature errors stay in extra['curvature']."""
     def objective_on(d):
         def f(p):
-            s, n = joint_quality(make_groups(p, d), order)
+            s, n = joint_quality(make_groups(p, d))
             return s if np.isfinite(s) and n > 0 else 1e30
         return f
 
     objective = objective_on(data)
     starts = np.atleast_2d(np.asarray(p0, float))      # several starts: the best S wins
     best = min((_minimise(objective, q, steps) for q in starts), key=objective)
-    s_min, n = joint_quality(make_groups(best, data), order)
+    s_min, n = joint_quality(make_groups(best, data))
     if n == 0:
         raise ValueError("collapse: the curves do not overlap (or carry no errors)")
     k = len(best)
@@ -371,10 +345,9 @@ def collapse(make_groups, p0, steps, names, data=None, n_boot: int = 0, resample
               quality=float(s_min), n=int(n), extra={"cov": cov})
     if n_boot and resample is not None:
         rng = np.random.default_rng(seed)
-        base = _master_model(make_groups, best, data) if bootstrap == "model" else data
         # full initial steps and a restart: a small simplex at the optimum would stay near
         # it and understate the spread
-        boots = np.array([_minimise(objective_on(resample(base, rng)), best, steps)
+        boots = np.array([_minimise(objective_on(resample(data, rng)), best, steps)
                           for _ in range(n_boot)])
         fit.extra["curvature"] = dict(fit.errors)
         for j, nm in enumerate(names):
@@ -383,44 +356,6 @@ def collapse(make_groups, p0, steps, names, data=None, n_boot: int = 0, resample
             fit.errors[nm] = float(np.std(boots[:, j], ddof=1))
         fit.extra["boot"] = boots
     return fit
-
-
-def _master_model(make_groups, p, data):
-    """data with every observable replaced by its master curve read back at each point: the
-    collapsed points of an observable (make_groups(p, data)[key], one curve per data set
-    that has key) pooled and smoothed by a weighted cubic smoothing spline (scipy's
-    make_smoothing_spline, its penalty by generalised cross-validation; FITPACK's χ² = N
-    spline where that fails), then unscaled by
-    the factor make_groups applied to each point (read off the errors)."""
-    from scipy.interpolate import UnivariateSpline, make_smoothing_spline
-    out = [dict(d) for d in data]
-    for key, sets in make_groups(p, data).items():
-        owners = [i for i, d in enumerate(data) if d.get(key) is not None]
-        x, y, dy = (np.concatenate([np.asarray(s[c], float) for s in sets]) for c in range(3))
-        ok = np.isfinite(x) & np.isfinite(y) & (dy > 0)
-        o = np.argsort(x[ok], kind="stable")
-        xs, ys, ws = x[ok][o], y[ok][o], dy[ok][o] ** -2.0
-        # (nearly) coincident x, as where curves sample the same scaled points, merged:
-        # the spline needs increasing abscissas and its cross-validation fails on near ties
-        tol = 1e-3 * max(np.ptp(xs), 1e-300) / xs.size
-        first = np.concatenate([[True], np.diff(xs) > tol])
-        grp = np.cumsum(first) - 1
-        w = np.bincount(grp, ws)
-        xm = np.bincount(grp, ws * xs) / w
-        ym = np.bincount(grp, ws * ys) / w
-        if xm.size < 5:
-            continue                            # too few points to smooth: keep the data
-        try:
-            spline = make_smoothing_spline(xm, ym, w=w / w.mean())
-        except (ValueError, np.linalg.LinAlgError):
-            # the χ² = N smoothing spline of FITPACK
-            spline = UnivariateSpline(xm, ym, w=np.sqrt(w), s=xm.size)
-        for i, (xi, yi, dyi) in zip(owners, sets):
-            err = np.asarray(data[i][key + "_err"], float)
-            scale = np.divide(dyi, err, out=np.full(err.shape, np.nan), where=err > 0)
-            fitted = spline(np.asarray(xi, float)) / scale
-            out[i][key] = np.where(np.isfinite(fitted), fitted, data[i][key])
-    return out
 
 
 def _redraw(data, rng):
@@ -442,8 +377,7 @@ def _redraw(data, rng):
 
 
 def finite_size_collapse(data, p0, steps=None, n_boot: int = 16, seed: int = 0,
-                         use=("m", "chi"), systematic: bool = True, order: int = 2,
-                         bootstrap: str = "model") -> Fit:
+                         use=("m", "chi"), systematic: bool = True) -> Fit:
     """Collapse of m L^{β/ν} and χ L^{−γ/ν} against (T − T_c) L^{1/ν}, jointly (shared T_c
     and ν). data: list of dicts with L, T (n,), m, m_err, chi, chi_err (n,); p0: (T_c, ν,
     β/ν, γ/ν). Params T_c, nu, beta_nu, gamma_nu; β = β/ν·ν and γ = γ/ν·ν are added with
@@ -468,8 +402,7 @@ def finite_size_collapse(data, p0, steps=None, n_boot: int = 16, seed: int = 0,
 
     steps = steps or [0.02, 0.1, 0.02, 0.1]
     names = ["T_c", "nu", "beta_nu", "gamma_nu"]
-    fit = collapse(make_groups, p0, steps, names, data, n_boot, _redraw, seed, order,
-                   bootstrap)
+    fit = collapse(make_groups, p0, steps, names, data, n_boot, _redraw, seed)
     _derived(fit, "beta", "beta_nu", "nu")
     _derived(fit, "gamma", "gamma_nu", "nu")
     fit.name = "finite_size_collapse"
@@ -477,7 +410,7 @@ def finite_size_collapse(data, p0, steps=None, n_boot: int = 16, seed: int = 0,
     if systematic and min(d["T"].size for d in data) >= 5:
         rest = [_trim(d) for d in data]
         alt = collapse(make_groups, [fit.params[k] for k in names], steps, names, rest,
-                       n_boot=0, order=order)
+                       n_boot=0)
         _derived(alt, "beta", "beta_nu", "nu")
         _derived(alt, "gamma", "gamma_nu", "nu")
         fit.extra["narrow"] = alt
@@ -515,8 +448,7 @@ def _derived(fit: Fit, name: str, a: str, b: str) -> None:
         fit.errors[name] = float(np.std(b_, ddof=1))
 
 
-def field_collapse(data, p0, steps=None, n_boot: int = 16, seed: int = 0,
-                   order: int = 2, bootstrap: str = "model") -> Fit:
+def field_collapse(data, p0, steps=None, n_boot: int = 16, seed: int = 0) -> Fit:
     """Field-scaling collapse over friction: m h^{−β/Δ} and χ h^{γ/Δ} against
     (φ − φ_c) h^{−1/Δ}, Δ = β + γ, jointly. data: list of dicts (one per μ, the first is the
     reference with h = 1) with phi, m, m_err, chi, chi_err (n,) arrays; p0: (φ_c, β, γ,
@@ -542,8 +474,7 @@ def field_collapse(data, p0, steps=None, n_boot: int = 16, seed: int = 0,
 
     names = ["phi_c", "beta", "gamma"] + [f"log_h{j}" for j in range(1, k)]
     steps = steps or [0.005, 0.05, 0.2] + [0.3] * (k - 1)
-    fit = collapse(make_groups, p0, steps, names, data, n_boot, _redraw, seed, order,
-                   bootstrap)
+    fit = collapse(make_groups, p0, steps, names, data, n_boot, _redraw, seed)
     fit.extra["make_groups"] = make_groups
     cov = fit.extra["cov"]
     fit.params["Delta"] = fit.params["beta"] + fit.params["gamma"]

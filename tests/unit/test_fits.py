@@ -8,7 +8,9 @@ import math
 import numpy as np
 import pytest
 
-from hpc_lfdem.analysis import fits
+from scipy import stats
+
+from hpc_lfdem.analysis import fits, synthetic
 
 P68 = math.erf(1 / math.sqrt(2))
 
@@ -124,30 +126,53 @@ def test_collapse_quality_is_one_for_noise_about_a_master_curve():
     assert fits.collapse_quality(bad)[0] > 5
 
 
-def _field_data(rng, noise=0.02, points=25):
-    """m = h^{β/Δ} G(x), χ = h^{−γ/Δ} K(x), x = (φ − φ_c) h^{−1/Δ}; β = 0.3, γ = 1.4."""
-    beta, gamma, pc = 0.3, 1.4, 0.78
-    delta = beta + gamma
-    data = []
-    for h in (1.0, 0.3, 0.1):
-        a = h ** (1 / delta)
-        phi = pc + a * np.linspace(-2, 2, points)
-        x = (phi - pc) / a
-        m = h ** (beta / delta) * (0.5 * (x + np.sqrt(x**2 + 1))) ** 0.8
-        chi = h ** (-gamma / delta) / (1 + x**2)
-        data.append(dict(phi=phi, m=m * (1 + noise * rng.standard_normal(x.size)),
-                         m_err=noise * m, chi=chi * (1 + noise * rng.standard_normal(x.size)),
-                         chi_err=noise * chi))
-    return data, (pc, beta, gamma, math.log(0.3), math.log(0.1))
+FIELD_P0 = (0.775, 0.4, 1.2, -1.0, -2.0)
 
 
-def test_field_collapse_recovers_synthetic_exponents():
-    rng = np.random.default_rng(8)
-    data, truth = _field_data(rng)
-    f = fits.field_collapse(data, p0=(0.775, 0.4, 1.2, -1.0, -2.0), n_boot=12)
-    for k, v in zip(("phi_c", "beta", "gamma"), truth):
-        assert f.covers(k, v, k=2), (k, f.params[k], f.errors[k])
+def _field_coverage(seeds, n_boot, first_seed, corr=0.9):
+    """Fraction of (estimate − truth)/error within ±1 over all five parameters and `seeds`
+    synthetic data sets, its expectation and its standard deviation. With n_boot replicas
+    a right error is itself uncertain: the pulls follow Student's t with n_boot − 1 degrees
+    of freedom (0.649 within ±1 for 8 replicas, 0.667 for 16). The five pulls of one data
+    set are correlated (φ_c with log h up to 0.5): the number within ±1 per data set was
+    measured to vary 1.3–1.45 times as much as five independent ones (100 data sets,
+    scripts/coverage_collapse.py); the standard deviation is the binomial one times √2."""
+    truth = np.array(list(synthetic.FIELD_TRUTH.values()))
+    inside = []
+    for s in range(first_seed, first_seed + seeds):
+        data, _ = synthetic.field_data(np.random.default_rng(s), corr=corr)
+        f = fits.field_collapse(data, FIELD_P0, n_boot=n_boot, seed=s)
+        est = np.array([f.params[k] for k in synthetic.FIELD_TRUTH])
+        err = np.array([f.errors[k] for k in synthetic.FIELD_TRUTH])
+        inside.extend(np.abs(est - truth) < err)
+    p = 2 * stats.t.cdf(1.0, n_boot - 1) - 1
+    return np.mean(inside), p, math.sqrt(2 * p * (1 - p) / len(inside))
+
+
+def test_field_collapse_errors_cover_quick():
+    """16 data sets (relative noise 2%, m–χ noise correlation 0.9, unaligned grids), 8
+    bootstrap replicas: the coverage at ±1 error within 3 standard deviations (±0.18)."""
+    cover, p, sd = _field_coverage(16, 8, first_seed=100)
+    assert abs(cover - p) < 3 * sd, (cover, p, sd)
+
+
+@pytest.mark.slow
+def test_field_collapse_errors_cover():
+    """100 data sets, 16 replicas (~10 min): the coverage at ±1 error within 3 standard
+    deviations (±0.09)."""
+    cover, p, sd = _field_coverage(100, 16, first_seed=2000)
+    assert abs(cover - p) < 3 * sd, (cover, p, sd)
+
+
+def test_field_collapse_fit_and_delta():
+    """One data set: S ≈ 1 at the optimum, a wrong γ collapses visibly worse, and Δ's error
+    is the bootstrap spread of β + γ (β and γ are anticorrelated: not their quadrature sum
+    and not the curvature's)."""
+    data, truth = synthetic.field_data(np.random.default_rng(8))
+    f = fits.field_collapse(data, p0=FIELD_P0, n_boot=12)
     assert f.params["Delta"] == pytest.approx(f.params["beta"] + f.params["gamma"])
+    boot = f.extra["boot"]
+    assert f.errors["Delta"] == pytest.approx(np.std(boot[:, 1] + boot[:, 2], ddof=1))
     assert f.quality < 2                      # S ≈ 1 at a collapse within the errors
     # the test can fail: fixing γ wrong leaves a poor collapse
     groups = f.extra["make_groups"]([truth[0], truth[1], 2.0, *truth[3:]], data)
@@ -159,10 +184,16 @@ STARTS = [(2.25, 0.8, 0.2, 1.5), (2.29, 1.3, 0.1, 2.0), (2.27, 1.0, 0.3, 1.2)]
 
 
 def _ising(n_meas, sizes, seed=0):
+    """9 temperatures per size with |T − T_c| L^{1/ν} ≲ 1.5, each size's grid shifted by its
+    own fraction of the spacing: unshifted, the scaled temperatures of all sizes would
+    coincide at the true T_c and ν only, which favours the truth (see
+    synthetic.field_data)."""
     from hpc_lfdem.analysis import ising
     data = []
-    for L in sizes:
-        T = ising.T_C + np.linspace(-1.5, 1.5, 9) / L     # |T − T_c| L^{1/ν} ≤ 1.5
+    grid = np.linspace(-1.5, 1.5, 9)
+    for k, L in enumerate(sizes):
+        shift = (k / len(sizes) - 0.5) * (grid[1] - grid[0])
+        T = ising.T_C + (grid + shift) / L
         data.append(ising.measure(L, T, n_meas, seed=seed + L, connected=False))
     return data
 
@@ -185,12 +216,12 @@ def test_ising_finite_size_collapse_recovers_exponents():
 
 @pytest.mark.slow
 def test_ising_finite_size_collapse_more_statistics():
-    data = _ising(100_000, (16, 24, 32, 48), seed=100)
+    """L = 16, 24, 32, 48, 100 000 Wolff flips per temperature (~10 min), within two errors.
+    Seed 9000 was fixed before this version was first run (issue 12: the earlier seed had
+    failed at two errors and the tolerance had been widened after seeing it)."""
+    data = _ising(100_000, (16, 24, 32, 48), seed=9000)
     f = fits.finite_size_collapse(data, p0=STARTS, n_boot=40)
-    # at this precision (β to ±0.0009) the corrections to scaling left by L = 16, which the
-    # narrow-window systematic does not fully catch, were measured at ~2.1 errors: k = 3
-    _check_ising(f, k=3)
-
+    _check_ising(f)
 
 def test_redraw_keeps_the_m_chi_correlation():
     """m and χ from the same snapshots: the bootstrap redraws them with m_chi_corr (0.9 here,
