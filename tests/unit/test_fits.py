@@ -129,39 +129,65 @@ def test_collapse_quality_is_one_for_noise_about_a_master_curve():
 FIELD_P0 = (0.775, 0.4, 1.2, -1.0, -2.0)
 
 
-def _field_coverage(seeds, n_boot, first_seed, corr=0.9):
-    """Fraction of (estimate − truth)/error within ±1 over all five parameters and `seeds`
-    synthetic data sets, its expectation and its standard deviation. With n_boot replicas
-    a right error is itself uncertain: the pulls follow Student's t with n_boot − 1 degrees
-    of freedom (0.649 within ±1 for 8 replicas, 0.667 for 16). The five pulls of one data
-    set are correlated (φ_c with log h up to 0.5): the number within ±1 per data set was
-    measured to vary 1.3–1.45 times as much as five independent ones (100 data sets,
-    scripts/coverage_collapse.py); the standard deviation is the binomial one times √2."""
+def _field_pulls(seeds, n_boot, first_seed, corr=0.9):
+    """(estimate − truth)/error, (seeds, 5): the five parameters over `seeds` synthetic data
+    sets (relative noise 2%, m–χ noise correlation `corr`, grids not aligned at the truth)."""
     truth = np.array(list(synthetic.FIELD_TRUTH.values()))
-    inside = []
+    pulls = []
     for s in range(first_seed, first_seed + seeds):
         data, _ = synthetic.field_data(np.random.default_rng(s), corr=corr)
         f = fits.field_collapse(data, FIELD_P0, n_boot=n_boot, seed=s)
         est = np.array([f.params[k] for k in synthetic.FIELD_TRUTH])
         err = np.array([f.errors[k] for k in synthetic.FIELD_TRUTH])
-        inside.extend(np.abs(est - truth) < err)
-    p = 2 * stats.t.cdf(1.0, n_boot - 1) - 1
-    return np.mean(inside), p, math.sqrt(2 * p * (1 - p) / len(inside))
+        pulls.append((est - truth) / err)
+    return np.array(pulls)
+
+
+def t_coverage(n_boot):
+    """Expected fraction within ±1 error: with n_boot replicas a right error is itself
+    uncertain and the pulls follow Student's t with n_boot − 1 degrees of freedom (0.636
+    for 6 replicas, 0.667 for 16; 0.683 for Gaussian pulls)."""
+    return 2 * stats.t.cdf(1.0, n_boot - 1) - 1
+
+
+def check_pooled_coverage(pulls, n_boot, k=3.0):
+    """The fraction of all pulls within ±1 against t_coverage, to k standard deviations.
+    The five pulls of one data set are correlated (φ_c with log h up to 0.5): the number
+    within ±1 per data set was measured to vary 1.3–1.45 times as much as that of five
+    independent pulls (100 data sets, scripts/coverage_collapse.py), so the standard
+    deviation is the binomial one times √2."""
+    p = t_coverage(n_boot)
+    cover = np.mean(np.abs(pulls) < 1)
+    sd = math.sqrt(2 * p * (1 - p) / pulls.size)
+    assert abs(cover - p) < k * sd, (cover, p, sd)
+
+
+def check_each_parameter(pulls, n_boot, k=3.0):
+    """Per parameter: the fraction within ±1 against t_coverage to k binomial standard
+    deviations, and the mean pull against 0 to k of its standard errors (a biased
+    estimator shows there first: φ_c on grids aligned at the truth, mean pull 0.8)."""
+    p = t_coverage(n_boot)
+    n = pulls.shape[0]
+    for j, name in enumerate(synthetic.FIELD_TRUTH):
+        cover = np.mean(np.abs(pulls[:, j]) < 1)
+        assert abs(cover - p) < k * math.sqrt(p * (1 - p) / n), (name, cover, p)
+        mean, se = pulls[:, j].mean(), pulls[:, j].std(ddof=1) / math.sqrt(n)
+        assert abs(mean) < k * se, (name, mean, se)
 
 
 def test_field_collapse_errors_cover_quick():
-    """16 data sets (relative noise 2%, m–χ noise correlation 0.9, unaligned grids), 8
-    bootstrap replicas: the coverage at ±1 error within 3 standard deviations (±0.18)."""
-    cover, p, sd = _field_coverage(16, 8, first_seed=100)
-    assert abs(cover - p) < 3 * sd, (cover, p, sd)
+    """24 data sets, 6 bootstrap replicas: the pooled coverage at ±1 error within 3
+    standard deviations (0.636 ± 0.18). The curvature errors (about half the spread here)
+    cover ~0.42 and fail it; a smaller error (or bias) goes unseen at this size."""
+    check_pooled_coverage(_field_pulls(24, 6, first_seed=100), 6)
 
 
 @pytest.mark.slow
 def test_field_collapse_errors_cover():
-    """100 data sets, 16 replicas (~10 min): the coverage at ±1 error within 3 standard
-    deviations (±0.09)."""
-    cover, p, sd = _field_coverage(100, 16, first_seed=2000)
-    assert abs(cover - p) < 3 * sd, (cover, p, sd)
+    """100 data sets, 16 replicas (~6–10 min): coverage and bias of every parameter."""
+    pulls = _field_pulls(100, 16, first_seed=2000)
+    check_pooled_coverage(pulls, 16)
+    check_each_parameter(pulls, 16)
 
 
 def test_field_collapse_fit_and_delta():
