@@ -13,6 +13,7 @@ with n_boot − 1 degrees of freedom; its coverage is printed as the expectation
 import argparse
 import json
 import math
+import sys
 import time
 
 import numpy as np
@@ -36,6 +37,9 @@ def main():
                     help="do not tell the fit the correlation (m and χ redrawn independently)")
     ap.add_argument("--json", help="write the estimates and errors here")
     a = ap.parse_args()
+    if a.boot < 4 or a.seeds < 2:     # t's variance needs n_boot − 1 > 2
+        print("--boot must be ≥ 4 and --seeds ≥ 2", file=sys.stderr)
+        sys.exit(2)
     names = list(synthetic.FIELD_TRUTH)
     truth = np.array(list(synthetic.FIELD_TRUTH.values()))
     est, err = [], []
@@ -60,7 +64,8 @@ def main():
         pull = (est[:, j] - truth[j]) / err[:, j]
         bias, sb = est[:, j].mean() - truth[j], est[:, j].std(ddof=1) / math.sqrt(n)
         print(f"{k:7s} bias {bias:+.2e} ± {sb:.1e}  spread {est[:, j].std(ddof=1):.2e}  "
-              f"mean error {err[:, j].mean():.2e}  pull {pull.mean():+.2f} sd {pull.std(ddof=1):.2f}"
+              f"mean error {err[:, j].mean():.2e}  "
+              f"pull {pull.mean():+.2f} sd {pull.std(ddof=1):.2f}"
               f"  cover 1σ {np.mean(abs(pull) < 1):.2f}  2σ {np.mean(abs(pull) < 2):.2f}")
     allp = np.abs((est - truth) / err)
     print(f"all     cover 1σ {np.mean(allp < 1):.3f}  2σ {np.mean(allp < 2):.3f}  "

@@ -302,15 +302,25 @@ def _minimise(objective, p0, steps, restart: bool = True):
 def collapse(make_groups, p0, steps, names, data=None, n_boot: int = 0, resample=None,
              seed: int = 0) -> Fit:
     """Minimise S = joint_quality(make_groups(params, data)) over params (Nelder–Mead from
-    p0, or from each row of a 2-D p0 keeping the lowest S; initial steps `steps`). make_groups(params, data) -> {observable: [(x, y, dy), ...]}.
+    p0, or from each row of a 2-D p0 keeping the lowest S; initial steps `steps`).
+    make_groups(params, data) -> {observable: [(x, y, dy), ...]}.
     Errors: with n_boot > 0 (the default of the wrappers), the standard deviation of the
     parameters over n_boot parametric-bootstrap collapses (resample(data, rng) redraws the
     data within their errors; each collapse starts at the optimum), and their 16–84%
-    intervals in `ci`. With n_boot = 0, from the curvature of N·S at the minimum (N·S read
+    intervals in `ci`. They are one standard error of the statistical kind only (no
+    corrections to scaling; see finite_size_collapse's systematic). Checked on synthetic
+    field-scaling data over 100 independent data sets (scripts/coverage_collapse.py,
+    tests/unit/test_fits.py): the pulls (estimate − truth)/error have mean 0 and follow
+    Student's t with n_boot − 1 degrees of freedom, as a right error estimated from n_boot
+    replicas must: 64% within ±1 error and 94% within ±2 for 16 replicas (t: 66.7% ± 4.7%,
+    93.6% ± 2.4%). Only on grids aligned at the truth (every curve's points on the same
+    scaled x there, which real data never are) was the collapse biased (φ_c by 0.8 errors).
+    With n_boot = 0, from the curvature of N·S at the minimum (N·S read
     as a χ², Δχ² = 1, scaled by √S_min when S_min > 1); S is not a χ² (every point is both
     datum and neighbour, and the bracketing neighbours change with the parameters), and on
     the 2D Ising test these errors came out ~10× smaller than the bootstrap's: use them only
-    as a rough guide. The curvature errors stay in extra['curvature']."""
+    as a rough guide (on the synthetic data, 0.4–0.6 of the spread: 42% within ±1). The
+    curvature errors stay in extra['curvature']."""
     def objective_on(d):
         def f(p):
             s, n = joint_quality(make_groups(p, d))
@@ -452,7 +462,10 @@ def field_collapse(data, p0, steps=None, n_boot: int = 16, seed: int = 0) -> Fit
     """Field-scaling collapse over friction: m h^{−β/Δ} and χ h^{γ/Δ} against
     (φ − φ_c) h^{−1/Δ}, Δ = β + γ, jointly. data: list of dicts (one per μ, the first is the
     reference with h = 1) with phi, m, m_err, chi, chi_err (n,) arrays; p0: (φ_c, β, γ,
-    log h_1, log h_2, ...). Params phi_c, beta, gamma, log_h1..; Δ added with its error."""
+    log h_1, log h_2, ...). Params phi_c, beta, gamma, log_h1..; Δ added with its error
+    (with n_boot > 0 the bootstrap spread of β + γ: β and γ are anticorrelated). Each data
+    set may give m_chi_corr (n,), the correlation of the m and χ errors (they come from the
+    same snapshots), which the bootstrap redraw keeps. Errors: see `collapse`."""
     k = len(data)
 
     def make_groups(p, d):

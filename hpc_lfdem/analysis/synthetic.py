@@ -15,10 +15,13 @@ def field_data(rng, noise: float = 0.02, points: int = 25, aligned: bool = False
     0.3, 0.1; G(x) = ((x + √(x² + 1))/2)^0.8, K(x) = 1/(1 + x²); each curve on `points`
     values of x spanning [−2, 2], with relative Gaussian noise `noise` (errors the noise's
     standard deviation, exact). aligned=False shifts each curve's grid by a random fraction
-    of its spacing: with aligned grids every curve's points fall on the same x at the true
-    parameters only, which favours the truth in the collapse quality and hides the straight
-    line interpolation's bias. corr: the correlation of the m and χ noise at each point (as
-    for m and χ measured on the same snapshots), given to the fits as m_chi_corr.
+    of its spacing (real data never line up: one φ grid for all μ, scaled by different h).
+    aligned=True puts every curve's points on the same x at the true parameters only: there
+    the straight-line master curve of the collapse quality is exact at every point and
+    nowhere else, and over 100 such data sets the collapse put φ_c 0.8 of its error high
+    (a bias of 1.4e-3 ± 0.15e-3, coverage 0.53). corr: the correlation of the m and χ noise
+    at each point (as for m and χ measured on the same snapshots), given to the fits as
+    m_chi_corr.
     Returns (data, truth) with truth as FIELD_TRUTH's values."""
     t = FIELD_TRUTH
     beta, gamma, pc = t["beta"], t["gamma"], t["phi_c"]
@@ -26,7 +29,8 @@ def field_data(rng, noise: float = 0.02, points: int = 25, aligned: bool = False
     grid = np.linspace(-2, 2, points)
     data = []
     for h in (1.0, math.exp(t["log_h1"]), math.exp(t["log_h2"])):
-        x = grid if aligned else grid + rng.uniform(0.0, grid[1] - grid[0]) - 0.5 * (grid[1] - grid[0])
+        step = grid[1] - grid[0]
+        x = grid if aligned else grid + rng.uniform(0.0, step) - 0.5 * step
         phi = pc + h ** (1 / delta) * x
         m = h ** (beta / delta) * (0.5 * (x + np.sqrt(x**2 + 1))) ** 0.8
         chi = h ** (-gamma / delta) / (1 + x**2)

@@ -44,3 +44,10 @@ def test_other_benchmarks_run(script, args, tmp_path):
     run(script, *args, *extra, tmp_path=tmp_path)
     written = list(tmp_path.glob("*.json")) + list(tmp_path.glob("*.txt"))
     assert written and all(p.stat().st_size > 0 for p in written)
+
+
+def test_coverage_collapse_runs(tmp_path):
+    out = run("coverage_collapse.py", "--seeds", "2", "--boot", "4", "--corr", "0.5",
+              "--json", str(tmp_path / "c.json"), tmp_path=tmp_path)
+    assert "phi_c" in out and "cover 1σ" in out
+    assert (tmp_path / "c.json").stat().st_size > 0
