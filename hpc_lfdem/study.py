@@ -336,7 +336,7 @@ def status_table(workdir: str) -> list[tuple[str, str]]:
 # ---------------------------------------------------------------- analysis
 
 POINT_COLUMNS = ("N", "phi", "stress", "mu", "seeds", "snapshots", "strain_sampled",
-                 "f_rig", "f_rig_err", "chi_rig", "chi_rig_err", "tau_m", "mean_n",
+                 "f_rig", "f_rig_err", "chi_rig", "chi_rig_err", "f_chi_corr", "tau_m", "mean_n",
                  "mean_n_err", "largest", "spanning", "eta", "eta_err", "eta_contact",
                  "eta_contact_err", "eta_repulsive", "eta_repulsive_err", "eta_hydro",
                  "eta_hydro_err", "shear_rate", "reliable", "status")

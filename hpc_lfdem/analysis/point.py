@@ -79,6 +79,25 @@ def rheology_bins(ts: dict, transient: float, bin_strain: float) -> dict[str, np
     return out
 
 
+
+def _combined_corr(series, fm, vm) -> float:
+    """Correlation of the errors of f_rig and of the variance behind χ_rig (both from the
+    same snapshots; statistics.correlation_of_means per seed), for the seeds combined with
+    weights n as statistics.combine does: Σ w² r e_f e_v / (e_f e_v of the combination)."""
+    r = np.array([st.correlation_of_means(s["m"], (s["m"] - s["m"].mean())**2)
+                  for s in series])
+    w = np.array([q.n for q in fm], float)
+    ef = np.array([q.error for q in fm])
+    ev = np.array([q.error for q in vm])
+    ok = np.isfinite(r) & np.isfinite(ef) & np.isfinite(ev) & \
+        np.isfinite([q.value for q in fm]) & np.isfinite([q.value for q in vm])
+    if not ok.any():
+        return float("nan")
+    w = w[ok] / w[ok].sum()
+    ef, ev = ef[ok], ev[ok]
+    den = math.sqrt(np.sum(w**2 * ef**2) * np.sum(w**2 * ev**2))
+    return float(np.sum(w**2 * r[ok] * ef * ev) / den) if den > 0 else float("nan")
+
 @dataclass
 class PointResult:
     """One state point. Values with errors are (value, one standard error)."""
@@ -93,6 +112,7 @@ class PointResult:
     f_rig_err: float = float("nan")
     chi_rig: float = float("nan")
     chi_rig_err: float = float("nan")
+    f_chi_corr: float = float("nan")     # correlation of the f_rig and χ_rig errors
     tau_m: float = float("nan")          # integrated time of m_rig, snapshots
     mean_n: float = float("nan")
     mean_n_err: float = float("nan")
@@ -192,6 +212,7 @@ def analyse_point(paths: list[str], transient: float, bin_strain: float = 0.05,
         v, e, _ = st.combine([q.value for q in vm], [q.error for q in vm],
                              weights=[q.n for q in vm])
         res.chi_rig, res.chi_rig_err = n_part * v, n_part * e
+        res.f_chi_corr = _combined_corr(with_m, fm, vm)
         reliable &= all(q.reliable for q in fm) and all(q.reliable for q in vm)
         s1 = np.concatenate([s["s1"] for s in with_m])
         s2 = np.concatenate([s["s2"] for s in with_m])

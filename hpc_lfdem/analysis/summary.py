@@ -31,7 +31,10 @@ def _curves(rows, keys):
     return {k: sorted(v, key=lambda r: r["phi"]) for k, v in out.items()}
 
 
-def _arr(rs, key):
+def _arr(rs, key, missing=None):
+    """Column key of rows rs; with `missing`, rows without it (older tables) give that."""
+    if missing is not None:
+        return np.array([float(r.get(key, missing)) for r in rs])
     return np.array([float(r[key]) for r in rs])
 
 
@@ -97,7 +100,8 @@ def fit_all(rows: list[dict], results: dict) -> list:
             continue
         curves.sort(key=lambda c: -c[0])          # the largest μ is the reference, h = 1
         data = [dict(phi=_arr(rs, "phi"), m=_arr(rs, "f_rig"), m_err=_arr(rs, "f_rig_err"),
-                     chi=_arr(rs, "chi_rig"), chi_err=_arr(rs, "chi_rig_err"))
+                     chi=_arr(rs, "chi_rig"), chi_err=_arr(rs, "chi_rig_err"),
+                     m_chi_corr=_arr(rs, "f_chi_corr", 0.0))
                 for _, rs in curves]
         for d in data:
             for k in ("m_err", "chi_err"):

@@ -97,3 +97,17 @@ def test_log_bins_cover_every_integer_once():
     for n in (3, 10, 100, 2000):
         e = point.log_bins(n)
         assert e[0] == 1 and e[-1] == n + 1 and np.all(np.diff(e) >= 1)
+
+
+def test_f_chi_corr_of_skewed_snapshots():
+    """i.i.d. exponential m (skewed): the sample mean and variance correlate at
+    μ₃/√(σ²(μ₄ − σ⁴)) = 2/√8 ≈ 0.707; two seeds of 20 000 snapshots combined keep it
+    (one estimate from ~20 000 blocks of one sample has sd ~0.01 for the normal part,
+    more from the heavy tail: tolerance 0.1). A symmetric m (uniform) gives ~0."""
+    from hpc_lfdem.analysis import statistics as st
+    rng = np.random.default_rng(3)
+    for draw, want in ((rng.exponential, 2 / np.sqrt(8)), (rng.uniform, 0.0)):
+        seeds = [dict(m=draw(size=20_000)) for _ in range(2)]
+        fm = [st.mean_error(s["m"]) for s in seeds]
+        vm = [st.variance_error(s["m"]) for s in seeds]
+        assert point._combined_corr(seeds, fm, vm) == pytest.approx(want, abs=0.1)
