@@ -392,11 +392,15 @@ def finite_size_collapse(data, p0, steps=None, n_boot: int = 16, seed: int = 0,
     and ν). data: list of dicts with L, T (n,), m, m_err, chi, chi_err (n,); p0: (T_c, ν,
     β/ν, γ/ν). Params T_c, nu, beta_nu, gamma_nu; β = β/ν·ν and γ = γ/ν·ν are added with
     errors propagated through the covariance (and bootstrap intervals when n_boot > 0).
-    systematic (≥ 5 points per size): the collapse is redone on a narrower window (the
-    lowest and highest temperature of every size left out) and the change of each parameter
-    is added in quadrature to its error (corrections to scaling grow away from T_c); the
-    statistical errors alone stay in extra['statistical'], the narrow fit in
-    extra['narrow']."""
+    systematic: corrections to scaling, which grow away from T_c and towards small L, are
+    estimated by redoing the collapse on a narrower window (≥ 5 points per size: the lowest
+    and highest temperature of every size left out; extra['narrow']) and without the
+    smallest size (≥ 4 sizes; extra['larger']); each change of a parameter is added in
+    quadrature to its error. The statistical errors alone stay in extra['statistical'].
+    Why both: on 2D Ising data (L = 16–48, 100 000 flips per temperature, seed 9000) the
+    collapse had S = 2.1, the narrow window moved nothing and the pulls were 2.4–2.8 (4.0 for
+    β/ν); without L = 16, S = 1.0 and every pull was within 1. A large S (≫ 1 + √(2/N))
+    says the data do not collapse within their errors."""
     def make_groups(p, d):
         tc, nu, bn, gn = p
         if nu <= 0.05:
@@ -417,17 +421,23 @@ def finite_size_collapse(data, p0, steps=None, n_boot: int = 16, seed: int = 0,
     _derived(fit, "gamma", "gamma_nu", "nu")
     fit.name = "finite_size_collapse"
     fit.extra["make_groups"] = make_groups
-    if systematic and min(d["T"].size for d in data) >= 5:
-        rest = [_trim(d) for d in data]
-        alt = collapse(make_groups, [fit.params[k] for k in names], steps, names, rest,
-                       n_boot=0)
-        _derived(alt, "beta", "beta_nu", "nu")
-        _derived(alt, "gamma", "gamma_nu", "nu")
-        fit.extra["narrow"] = alt
+    if systematic:
+        variants = {}
+        if min(d["T"].size for d in data) >= 5:
+            variants["narrow"] = [_trim(d) for d in data]
+        if len(data) >= 4:        # three sizes left at least: two cannot fix T_c and ν
+            smallest = min(d["L"] for d in data)
+            variants["larger"] = [d for d in data if d["L"] != smallest]
         fit.extra["statistical"] = dict(fit.errors)
+        for key, rest in variants.items():
+            alt = collapse(make_groups, [fit.params[k] for k in names], steps, names, rest,
+                           n_boot=0)
+            _derived(alt, "beta", "beta_nu", "nu")
+            _derived(alt, "gamma", "gamma_nu", "nu")
+            fit.extra[key] = alt
         for k in fit.params:
-            d = abs(alt.params[k] - fit.params[k])
-            fit.errors[k] = float(math.hypot(fit.errors[k], d))
+            shifts = [fit.extra[v].params[k] - fit.params[k] for v in variants]
+            fit.errors[k] = float(math.sqrt(fit.errors[k]**2 + sum(d * d for d in shifts)))
     return fit
 
 

@@ -242,10 +242,12 @@ def test_ising_finite_size_collapse_recovers_exponents():
 
 @pytest.mark.slow
 def test_ising_finite_size_collapse_more_statistics():
-    """L = 16, 24, 32, 48, 100 000 Wolff flips per temperature (~10 min), within two errors.
-    Seed 9000 was fixed before this version was first run (issue 12: the earlier seed had
-    failed at two errors and the tolerance had been widened after seeing it)."""
-    data = _ising(100_000, (16, 24, 32, 48), seed=9000)
+    """L = 16, 24, 32, 48, 100 000 Wolff flips per temperature (~5 min), within two errors.
+    Issue 12: seed 100 had failed at two errors and the tolerance had been widened after.
+    Seed 9000, fixed before it was run, failed too (S = 2.1, pulls 2.4–2.8: corrections to
+    scaling at L = 16, which the narrow window did not catch); the `systematic` that drops
+    the smallest size was added for that, and seed 9100 was fixed before it was run."""
+    data = _ising(100_000, (16, 24, 32, 48), seed=9100)
     f = fits.finite_size_collapse(data, p0=STARTS, n_boot=40)
     _check_ising(f)
 
