@@ -399,8 +399,10 @@ def finite_size_collapse(data, p0, steps=None, n_boot: int = 16, seed: int = 0,
     quadrature to its error. The statistical errors alone stay in extra['statistical'].
     Why both: on 2D Ising data (L = 16–48, 100 000 flips per temperature, seed 9000) the
     collapse had S = 2.1, the narrow window moved nothing and the pulls were 2.4–2.8 (4.0 for
-    β/ν); without L = 16, S = 1.0 and every pull was within 1. A large S (≫ 1 + √(2/N))
-    says the data do not collapse within their errors."""
+    β/ν); without L = 16, S = 1.0 and every pull was within 1. The change from one size
+    step is not the whole bias: on synthetic data with m, χ ∝ (1 + 1/L), L = 8–64, the
+    exponents' pulls fell from ~23 to ~3 only. A large S (≫ 1 + √(2/N)) says the data do
+    not collapse within their errors."""
     def make_groups(p, d):
         tc, nu, bn, gn = p
         if nu <= 0.05:

@@ -205,6 +205,40 @@ def test_field_collapse_fit_and_delta():
     assert fits.joint_quality(groups)[0] > 3 * f.quality
 
 
+
+def _fss_data(rng, a=0.0, noise=0.01, sizes=(8, 16, 32, 64)):
+    """Finite-size data with T_c = 2, ν = 1, β/ν = 1/8, γ/ν = 7/4 and a correction to
+    scaling (1 + a/L) on m and χ; grids unaligned as in _ising."""
+    grid = np.linspace(-1.5, 1.5, 9)
+    data = []
+    for k, L in enumerate(sizes):
+        x = grid + (k / len(sizes) - 0.5) * (grid[1] - grid[0])
+        m = L ** -0.125 * np.exp(-x) / np.sqrt(1 + np.exp(-x)) * (1 + a / L)
+        chi = L ** 1.75 / (1 + x**2) * (1 + a / L)
+        data.append(dict(L=L, T=2.0 + x / L, m=m * (1 + noise * rng.standard_normal(9)),
+                         m_err=noise * m, chi=chi * (1 + noise * rng.standard_normal(9)),
+                         chi_err=noise * chi))
+    return data
+
+
+def test_finite_size_systematic_adds_the_narrow_window_and_the_larger_sizes():
+    """The error is the statistical one and the two changes in quadrature; the 'larger'
+    collapse leaves out the smallest size (9 temperatures, ~18 points fewer). With a
+    correction (1 + 1/L) at L = 8–64 the exponents move by ~20 statistical errors and the
+    systematic covers only part of it (pulls ~3 were seen): it estimates the correction
+    from one size step, not the whole bias."""
+    data = _fss_data(np.random.default_rng(0))
+    f = fits.finite_size_collapse(data, p0=[(1.98, 0.8, 0.2, 1.5), (2.02, 1.2, 0.1, 2.0)],
+                                  n_boot=6)
+    narrow, larger, stat = f.extra["narrow"], f.extra["larger"], f.extra["statistical"]
+    assert larger.n < f.n - 10
+    for k in ("T_c", "nu", "beta", "gamma"):
+        want = math.sqrt(stat[k]**2 + (narrow.params[k] - f.params[k])**2
+                         + (larger.params[k] - f.params[k])**2)
+        assert f.errors[k] == pytest.approx(want)
+    three = fits.finite_size_collapse(data[1:], p0=(2.0, 1.0, 0.125, 1.75), n_boot=0)
+    assert "larger" not in three.extra        # two sizes left could not fix T_c and ν
+
 # starting points away from the truth (T_c ≈ 2.269, ν = 1, β/ν = 1/8, γ/ν = 7/4)
 STARTS = [(2.25, 0.8, 0.2, 1.5), (2.29, 1.3, 0.1, 2.0), (2.27, 1.0, 0.3, 1.2)]
 
