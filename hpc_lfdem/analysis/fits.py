@@ -312,14 +312,16 @@ def collapse(make_groups, p0, steps, names, data=None, n_boot: int = 0, resample
     field-scaling data over 100 independent data sets (scripts/coverage_collapse.py,
     tests/unit/test_fits.py): the pulls (estimate − truth)/error have mean 0 and follow
     Student's t with n_boot − 1 degrees of freedom, as a right error estimated from n_boot
-    replicas must: 64% within ±1 error and 94% within ±2 for 16 replicas (t: 66.7% ± 4.7%,
-    93.6% ± 2.4%). Only on grids aligned at the truth (every curve's points on the same
-    scaled x there, which real data never are) was the collapse biased (φ_c by 0.8 errors).
-    With n_boot = 0, from the curvature of N·S at the minimum (N·S read
-    as a χ², Δχ² = 1, scaled by √S_min when S_min > 1); S is not a χ² (every point is both
-    datum and neighbour, and the bracketing neighbours change with the parameters), and on
-    the 2D Ising test these errors came out ~10× smaller than the bootstrap's: use them only
-    as a rough guide (on the synthetic data, 0.4–0.6 of the spread: 42% within ±1). The
+    replicas must: 61–65% within ±1 error and 94% within ±2 for 16 replicas, pooled over
+    the five parameters (t: 66.7%, 93.6%; the binomial sd of one parameter's coverage over
+    100 data sets is 4.7%); φ_c and log h_1 alone came out lowest, 54–64%. Only on grids
+    aligned at the truth (every curve's points on the same scaled x there, which real data
+    never are) was the collapse biased (φ_c by 0.8 errors).
+    With n_boot = 0, from the curvature of N·S at the minimum (N·S read as a χ², Δχ² = 1,
+    scaled by √S_min when S_min > 1); S is not a χ² (every point is both datum and
+    neighbour, and the bracketing neighbours change with the parameters), and on the 2D
+    Ising test these errors came out ~10× smaller than the bootstrap's: use them only as a
+    rough guide (on the synthetic data, 0.4–0.7 of the spread: 42% within ±1). The
     curvature errors stay in extra['curvature']."""
     def objective_on(d):
         def f(p):
