@@ -280,7 +280,9 @@ def test_ising_finite_size_collapse_more_statistics():
     Issue 12: seed 100 had failed at two errors and the tolerance had been widened after.
     Seed 9000, fixed before it was run, failed too (S = 2.1, pulls 2.4–2.8: corrections to
     scaling at L = 16, which the narrow window did not catch); the `systematic` that drops
-    the smallest size was added for that, and seed 9100 was fixed before it was run."""
+    the smallest size was added for that, and seed 9100 was fixed before it was run. It
+    gave S = 2.4 and pulls T_c −1.15, ν +0.24, β −1.94, γ +0.33 (statistical errors alone:
+    −2.8, +0.7, −4.3, +1.0): it passes, β near the edge."""
     data = _ising(100_000, (16, 24, 32, 48), seed=9100)
     f = fits.finite_size_collapse(data, p0=STARTS, n_boot=40)
     _check_ising(f)
