@@ -302,15 +302,27 @@ def _minimise(objective, p0, steps, restart: bool = True):
 def collapse(make_groups, p0, steps, names, data=None, n_boot: int = 0, resample=None,
              seed: int = 0) -> Fit:
     """Minimise S = joint_quality(make_groups(params, data)) over params (Nelder–Mead from
-    p0, or from each row of a 2-D p0 keeping the lowest S; initial steps `steps`). make_groups(params, data) -> {observable: [(x, y, dy), ...]}.
+    p0, or from each row of a 2-D p0 keeping the lowest S; initial steps `steps`).
+    make_groups(params, data) -> {observable: [(x, y, dy), ...]}.
     Errors: with n_boot > 0 (the default of the wrappers), the standard deviation of the
     parameters over n_boot parametric-bootstrap collapses (resample(data, rng) redraws the
     data within their errors; each collapse starts at the optimum), and their 16–84%
-    intervals in `ci`. With n_boot = 0, from the curvature of N·S at the minimum (N·S read
-    as a χ², Δχ² = 1, scaled by √S_min when S_min > 1); S is not a χ² (every point is both
-    datum and neighbour, and the bracketing neighbours change with the parameters), and on
-    the 2D Ising test these errors came out ~10× smaller than the bootstrap's: use them only
-    as a rough guide. The curvature errors stay in extra['curvature']."""
+    intervals in `ci`. They are one standard error of the statistical kind only (no
+    corrections to scaling; see finite_size_collapse's systematic). Checked on synthetic
+    field-scaling data over 100 independent data sets (scripts/coverage_collapse.py,
+    tests/unit/test_fits.py): the pulls (estimate − truth)/error have mean 0 and follow
+    Student's t with n_boot − 1 degrees of freedom, as a right error estimated from n_boot
+    replicas must: 61–65% within ±1 error and 94% within ±2 for 16 replicas, pooled over
+    the five parameters (t: 66.7%, 93.6%; the binomial sd of one parameter's coverage over
+    100 data sets is 4.7%); φ_c and log h_1 alone came out lowest, 54–64%. Only on grids
+    aligned at the truth (every curve's points on the same scaled x there, which real data
+    never are) was the collapse biased (φ_c by 0.8 errors).
+    With n_boot = 0, from the curvature of N·S at the minimum (N·S read as a χ², Δχ² = 1,
+    scaled by √S_min when S_min > 1); S is not a χ² (every point is both datum and
+    neighbour, and the bracketing neighbours change with the parameters), and on the 2D
+    Ising test these errors came out ~10× smaller than the bootstrap's: use them only as a
+    rough guide (on the synthetic data, 0.4–0.7 of the spread: 42% within ±1). The
+    curvature errors stay in extra['curvature']."""
     def objective_on(d):
         def f(p):
             s, n = joint_quality(make_groups(p, d))
@@ -359,13 +371,19 @@ def collapse(make_groups, p0, steps, names, data=None, n_boot: int = 0, resample
 
 
 def _redraw(data, rng):
-    """Data sets with m and χ redrawn within their errors (parametric bootstrap)."""
+    """Data sets with m and χ redrawn within their errors (parametric bootstrap), with the
+    correlation m_chi_corr (per point) between the two where a data set gives it: m and χ
+    measured on the same snapshots are not independent (on the 2D Ising data r ≈ 0.99)."""
     out = []
     for d in data:
         e = dict(d)
-        for key in ("m", "chi"):
-            if d.get(key) is not None:
-                e[key] = d[key] + d[key + "_err"] * rng.standard_normal(d[key].size)
+        z = {k: rng.standard_normal(d[k].size) for k in ("m", "chi") if d.get(k) is not None}
+        r = d.get("m_chi_corr")
+        if r is not None and len(z) == 2:
+            r = np.clip(np.nan_to_num(np.asarray(r, float)), -1.0, 1.0)
+            z["chi"] = r * z["m"] + np.sqrt(1.0 - r * r) * z["chi"]
+        for key, zk in z.items():
+            e[key] = d[key] + d[key + "_err"] * zk
         out.append(e)
     return out
 
@@ -376,11 +394,17 @@ def finite_size_collapse(data, p0, steps=None, n_boot: int = 16, seed: int = 0,
     and ν). data: list of dicts with L, T (n,), m, m_err, chi, chi_err (n,); p0: (T_c, ν,
     β/ν, γ/ν). Params T_c, nu, beta_nu, gamma_nu; β = β/ν·ν and γ = γ/ν·ν are added with
     errors propagated through the covariance (and bootstrap intervals when n_boot > 0).
-    systematic (≥ 5 points per size): the collapse is redone on a narrower window (the
-    lowest and highest temperature of every size left out) and the change of each parameter
-    is added in quadrature to its error (corrections to scaling grow away from T_c); the
-    statistical errors alone stay in extra['statistical'], the narrow fit in
-    extra['narrow']."""
+    systematic: corrections to scaling, which grow away from T_c and towards small L, are
+    estimated by redoing the collapse on a narrower window (≥ 5 points per size: the lowest
+    and highest temperature of every size left out; extra['narrow']) and without the
+    smallest size (≥ 4 sizes; extra['larger']); each change of a parameter is added in
+    quadrature to its error. The statistical errors alone stay in extra['statistical'].
+    Why both: on 2D Ising data (L = 16–48, 100 000 flips per temperature, seed 9000) the
+    collapse had S = 2.1, the narrow window moved nothing and the pulls were 2.4–2.8 (4.0 for
+    β/ν); without L = 16, S = 1.0 and every pull was within 1. The change from one size
+    step is not the whole bias: on synthetic data with m, χ ∝ (1 + 1/L), L = 8–64, the
+    exponents' pulls fell from ~23 to ~3 only. A large S (≫ 1 + √(2/N)) says the data do
+    not collapse within their errors."""
     def make_groups(p, d):
         tc, nu, bn, gn = p
         if nu <= 0.05:
@@ -401,17 +425,23 @@ def finite_size_collapse(data, p0, steps=None, n_boot: int = 16, seed: int = 0,
     _derived(fit, "gamma", "gamma_nu", "nu")
     fit.name = "finite_size_collapse"
     fit.extra["make_groups"] = make_groups
-    if systematic and min(d["T"].size for d in data) >= 5:
-        rest = [_trim(d) for d in data]
-        alt = collapse(make_groups, [fit.params[k] for k in names], steps, names, rest,
-                       n_boot=0)
-        _derived(alt, "beta", "beta_nu", "nu")
-        _derived(alt, "gamma", "gamma_nu", "nu")
-        fit.extra["narrow"] = alt
+    if systematic:
+        variants = {}
+        if min(d["T"].size for d in data) >= 5:
+            variants["narrow"] = [_trim(d) for d in data]
+        if len(data) >= 4:        # three sizes left at least: two cannot fix T_c and ν
+            smallest = min(d["L"] for d in data)
+            variants["larger"] = [d for d in data if d["L"] != smallest]
         fit.extra["statistical"] = dict(fit.errors)
+        for key, rest in variants.items():
+            alt = collapse(make_groups, [fit.params[k] for k in names], steps, names, rest,
+                           n_boot=0)
+            _derived(alt, "beta", "beta_nu", "nu")
+            _derived(alt, "gamma", "gamma_nu", "nu")
+            fit.extra[key] = alt
         for k in fit.params:
-            d = abs(alt.params[k] - fit.params[k])
-            fit.errors[k] = float(math.hypot(fit.errors[k], d))
+            shifts = [fit.extra[v].params[k] - fit.params[k] for v in variants]
+            fit.errors[k] = float(math.sqrt(fit.errors[k]**2 + sum(d * d for d in shifts)))
     return fit
 
 
@@ -446,7 +476,10 @@ def field_collapse(data, p0, steps=None, n_boot: int = 16, seed: int = 0) -> Fit
     """Field-scaling collapse over friction: m h^{−β/Δ} and χ h^{γ/Δ} against
     (φ − φ_c) h^{−1/Δ}, Δ = β + γ, jointly. data: list of dicts (one per μ, the first is the
     reference with h = 1) with phi, m, m_err, chi, chi_err (n,) arrays; p0: (φ_c, β, γ,
-    log h_1, log h_2, ...). Params phi_c, beta, gamma, log_h1..; Δ added with its error."""
+    log h_1, log h_2, ...). Params phi_c, beta, gamma, log_h1..; Δ added with its error
+    (with n_boot > 0 the bootstrap spread of β + γ: β and γ are anticorrelated). Each data
+    set may give m_chi_corr (n,), the correlation of the m and χ errors (they come from the
+    same snapshots), which the bootstrap redraw keeps. Errors: see `collapse`."""
     k = len(data)
 
     def make_groups(p, d):
@@ -474,6 +507,11 @@ def field_collapse(data, p0, steps=None, n_boot: int = 16, seed: int = 0) -> Fit
     fit.params["Delta"] = fit.params["beta"] + fit.params["gamma"]
     fit.errors["Delta"] = float(math.sqrt(max(cov[1, 1] + cov[2, 2] + 2 * cov[1, 2], 0))) \
         if np.all(np.isfinite(cov[1:3, 1:3])) else float("nan")
+    if "boot" in fit.extra:                 # the bootstrap's, like β's and γ's
+        d = fit.extra["boot"][:, 1] + fit.extra["boot"][:, 2]
+        lo, hi = np.percentile(d, [15.865, 84.135])
+        fit.ci["Delta"] = (float(lo), float(hi))
+        fit.errors["Delta"] = float(np.std(d, ddof=1))
     fit.name = "field_collapse"
     return fit
 

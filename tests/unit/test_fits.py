@@ -8,7 +8,9 @@ import math
 import numpy as np
 import pytest
 
-from hpc_lfdem.analysis import fits
+from scipy import stats
+
+from hpc_lfdem.analysis import fits, synthetic
 
 P68 = math.erf(1 / math.sqrt(2))
 
@@ -124,45 +126,134 @@ def test_collapse_quality_is_one_for_noise_about_a_master_curve():
     assert fits.collapse_quality(bad)[0] > 5
 
 
-def _field_data(rng, noise=0.02, points=25):
-    """m = h^{β/Δ} G(x), χ = h^{−γ/Δ} K(x), x = (φ − φ_c) h^{−1/Δ}; β = 0.3, γ = 1.4."""
-    beta, gamma, pc = 0.3, 1.4, 0.78
-    delta = beta + gamma
-    data = []
-    for h in (1.0, 0.3, 0.1):
-        a = h ** (1 / delta)
-        phi = pc + a * np.linspace(-2, 2, points)
-        x = (phi - pc) / a
-        m = h ** (beta / delta) * (0.5 * (x + np.sqrt(x**2 + 1))) ** 0.8
-        chi = h ** (-gamma / delta) / (1 + x**2)
-        data.append(dict(phi=phi, m=m * (1 + noise * rng.standard_normal(x.size)),
-                         m_err=noise * m, chi=chi * (1 + noise * rng.standard_normal(x.size)),
-                         chi_err=noise * chi))
-    return data, (pc, beta, gamma, math.log(0.3), math.log(0.1))
+FIELD_P0 = (0.775, 0.4, 1.2, -1.0, -2.0)
 
 
-def test_field_collapse_recovers_synthetic_exponents():
-    rng = np.random.default_rng(8)
-    data, truth = _field_data(rng)
-    f = fits.field_collapse(data, p0=(0.775, 0.4, 1.2, -1.0, -2.0), n_boot=12)
-    for k, v in zip(("phi_c", "beta", "gamma"), truth):
-        assert f.covers(k, v, k=2), (k, f.params[k], f.errors[k])
+def _field_pulls(seeds, n_boot, first_seed, corr=0.9):
+    """(estimate − truth)/error, (seeds, 5): the five parameters over `seeds` synthetic data
+    sets (relative noise 2%, m–χ noise correlation `corr`, grids not aligned at the truth)."""
+    truth = np.array(list(synthetic.FIELD_TRUTH.values()))
+    pulls = []
+    for s in range(first_seed, first_seed + seeds):
+        data, _ = synthetic.field_data(np.random.default_rng(s), corr=corr)
+        f = fits.field_collapse(data, FIELD_P0, n_boot=n_boot, seed=s)
+        est = np.array([f.params[k] for k in synthetic.FIELD_TRUTH])
+        err = np.array([f.errors[k] for k in synthetic.FIELD_TRUTH])
+        pulls.append((est - truth) / err)
+    return np.array(pulls)
+
+
+def t_coverage(n_boot):
+    """Expected fraction within ±1 error: with n_boot replicas a right error is itself
+    uncertain and the pulls follow Student's t with n_boot − 1 degrees of freedom (0.636
+    for 6 replicas, 0.667 for 16; 0.683 for Gaussian pulls)."""
+    return 2 * stats.t.cdf(1.0, n_boot - 1) - 1
+
+
+def check_pooled_coverage(pulls, n_boot, k=3.0):
+    """The fraction of all pulls within ±1 against t_coverage, to k standard deviations.
+    The five pulls of one data set are correlated (φ_c with log h up to 0.5): the number
+    within ±1 per data set was measured to vary 1.3–1.45 times as much as that of five
+    independent pulls (100 data sets, scripts/coverage_collapse.py), so the standard
+    deviation is the binomial one times √2."""
+    p = t_coverage(n_boot)
+    cover = np.mean(np.abs(pulls) < 1)
+    sd = math.sqrt(2 * p * (1 - p) / pulls.size)
+    assert abs(cover - p) < k * sd, (cover, p, sd)
+
+
+def check_each_parameter(pulls, n_boot, k=3.0):
+    """Per parameter: the fraction within ±1 against t_coverage to k binomial standard
+    deviations, and the mean pull against 0 to k of its standard errors (a biased
+    estimator shows there first: φ_c on grids aligned at the truth, mean pull 0.8)."""
+    p = t_coverage(n_boot)
+    n = pulls.shape[0]
+    for j, name in enumerate(synthetic.FIELD_TRUTH):
+        cover = np.mean(np.abs(pulls[:, j]) < 1)
+        assert abs(cover - p) < k * math.sqrt(p * (1 - p) / n), (name, cover, p)
+        mean, se = pulls[:, j].mean(), pulls[:, j].std(ddof=1) / math.sqrt(n)
+        assert abs(mean) < k * se, (name, mean, se)
+
+
+def test_field_collapse_errors_cover_quick():
+    """24 data sets, 6 bootstrap replicas: the pooled coverage at ±1 error within 3
+    standard deviations (0.636 ± 0.18). The curvature errors (about half the spread here)
+    cover ~0.42 and fail it; a smaller error (or bias) goes unseen at this size."""
+    check_pooled_coverage(_field_pulls(24, 6, first_seed=100), 6)
+
+
+@pytest.mark.slow
+def test_field_collapse_errors_cover():
+    """100 data sets, 16 replicas (~6–10 min): coverage and bias of every parameter."""
+    pulls = _field_pulls(100, 16, first_seed=2000)
+    check_pooled_coverage(pulls, 16)
+    check_each_parameter(pulls, 16)
+
+
+def test_field_collapse_fit_and_delta():
+    """One data set: S ≈ 1 at the optimum, a wrong γ collapses visibly worse, and Δ's error
+    is the bootstrap spread of β + γ (β and γ are anticorrelated: not their quadrature sum
+    and not the curvature's)."""
+    data, truth = synthetic.field_data(np.random.default_rng(8))
+    f = fits.field_collapse(data, p0=FIELD_P0, n_boot=12)
     assert f.params["Delta"] == pytest.approx(f.params["beta"] + f.params["gamma"])
+    boot = f.extra["boot"]
+    assert f.errors["Delta"] == pytest.approx(np.std(boot[:, 1] + boot[:, 2], ddof=1))
     assert f.quality < 2                      # S ≈ 1 at a collapse within the errors
     # the test can fail: fixing γ wrong leaves a poor collapse
     groups = f.extra["make_groups"]([truth[0], truth[1], 2.0, *truth[3:]], data)
     assert fits.joint_quality(groups)[0] > 3 * f.quality
 
 
+
+def _fss_data(rng, a=0.0, noise=0.01, sizes=(8, 16, 32, 64)):
+    """Finite-size data with T_c = 2, ν = 1, β/ν = 1/8, γ/ν = 7/4 and a correction to
+    scaling (1 + a/L) on m and χ; grids unaligned as in _ising."""
+    grid = np.linspace(-1.5, 1.5, 9)
+    data = []
+    for k, L in enumerate(sizes):
+        x = grid + (k / len(sizes) - 0.5) * (grid[1] - grid[0])
+        m = L ** -0.125 * np.exp(-x) / np.sqrt(1 + np.exp(-x)) * (1 + a / L)
+        chi = L ** 1.75 / (1 + x**2) * (1 + a / L)
+        data.append(dict(L=L, T=2.0 + x / L, m=m * (1 + noise * rng.standard_normal(9)),
+                         m_err=noise * m, chi=chi * (1 + noise * rng.standard_normal(9)),
+                         chi_err=noise * chi))
+    return data
+
+
+def test_finite_size_systematic_adds_the_narrow_window_and_the_larger_sizes():
+    """The error is the statistical one and the two changes in quadrature; the 'larger'
+    collapse leaves out the smallest size (9 temperatures, ~18 points fewer). With a
+    correction (1 + 1/L) at L = 8–64 the exponents move by ~20 statistical errors and the
+    systematic covers only part of it (pulls ~3 were seen): it estimates the correction
+    from one size step, not the whole bias."""
+    data = _fss_data(np.random.default_rng(0))
+    f = fits.finite_size_collapse(data, p0=[(1.98, 0.8, 0.2, 1.5), (2.02, 1.2, 0.1, 2.0)],
+                                  n_boot=6)
+    narrow, larger, stat = f.extra["narrow"], f.extra["larger"], f.extra["statistical"]
+    assert larger.n < f.n - 10
+    for k in ("T_c", "nu", "beta", "gamma"):
+        want = math.sqrt(stat[k]**2 + (narrow.params[k] - f.params[k])**2
+                         + (larger.params[k] - f.params[k])**2)
+        assert f.errors[k] == pytest.approx(want)
+    three = fits.finite_size_collapse(data[1:], p0=(2.0, 1.0, 0.125, 1.75), n_boot=0)
+    assert "larger" not in three.extra        # two sizes left could not fix T_c and ν
+
 # starting points away from the truth (T_c ≈ 2.269, ν = 1, β/ν = 1/8, γ/ν = 7/4)
 STARTS = [(2.25, 0.8, 0.2, 1.5), (2.29, 1.3, 0.1, 2.0), (2.27, 1.0, 0.3, 1.2)]
 
 
 def _ising(n_meas, sizes, seed=0):
+    """9 temperatures per size with |T − T_c| L^{1/ν} ≲ 1.5, each size's grid shifted by its
+    own fraction of the spacing: unshifted, the scaled temperatures of all sizes would
+    coincide at the true T_c and ν only, which favours the truth (see
+    synthetic.field_data)."""
     from hpc_lfdem.analysis import ising
     data = []
-    for L in sizes:
-        T = ising.T_C + np.linspace(-1.5, 1.5, 9) / L     # |T − T_c| L^{1/ν} ≤ 1.5
+    grid = np.linspace(-1.5, 1.5, 9)
+    for k, L in enumerate(sizes):
+        shift = (k / len(sizes) - 0.5) * (grid[1] - grid[0])
+        T = ising.T_C + (grid + shift) / L
         data.append(ising.measure(L, T, n_meas, seed=seed + L, connected=False))
     return data
 
@@ -185,8 +276,26 @@ def test_ising_finite_size_collapse_recovers_exponents():
 
 @pytest.mark.slow
 def test_ising_finite_size_collapse_more_statistics():
-    data = _ising(100_000, (16, 24, 32, 48), seed=100)
+    """L = 16, 24, 32, 48, 100 000 Wolff flips per temperature (~5 min), within two errors.
+    Issue 12: seed 100 had failed at two errors and the tolerance had been widened after.
+    Seed 9000, fixed before it was run, failed too (S = 2.1, pulls 2.4–2.8: corrections to
+    scaling at L = 16, which the narrow window did not catch); the `systematic` that drops
+    the smallest size was added for that, and seed 9100 was fixed before it was run. It
+    gave S = 2.4 and pulls T_c −1.15, ν +0.24, β −1.94, γ +0.33 (statistical errors alone:
+    −2.8, +0.7, −4.3, +1.0): it passes, β near the edge."""
+    data = _ising(100_000, (16, 24, 32, 48), seed=9100)
     f = fits.finite_size_collapse(data, p0=STARTS, n_boot=40)
-    # at this precision (β to ±0.0009) the corrections to scaling left by L = 16, which the
-    # narrow-window systematic does not fully catch, were measured at ~2.1 errors: k = 3
-    _check_ising(f, k=3)
+    _check_ising(f)
+
+def test_redraw_keeps_the_m_chi_correlation():
+    """m and χ from the same snapshots: the bootstrap redraws them with m_chi_corr (0.9 here,
+    4000 points: the sample correlation has sd ~0.003), independently without it."""
+    n = 4000
+    d = dict(m=np.zeros(n), m_err=np.ones(n), chi=np.zeros(n), chi_err=np.full(n, 2.0),
+             m_chi_corr=np.full(n, 0.9))
+    e = fits._redraw([d], np.random.default_rng(0))[0]
+    assert np.corrcoef(e["m"], e["chi"])[0, 1] == pytest.approx(0.9, abs=0.015)
+    assert np.std(e["chi"]) == pytest.approx(2.0, rel=0.05)
+    d.pop("m_chi_corr")
+    e = fits._redraw([d], np.random.default_rng(0))[0]
+    assert abs(np.corrcoef(e["m"], e["chi"])[0, 1]) < 0.05
