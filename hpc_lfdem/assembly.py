@@ -42,8 +42,12 @@ def pair_terms(pos, radius, pi, pj, slots, P, xi, state, dt, blocks, f_rp, f_c, 
     not enter. Implicit scheme and dt > 0: they are taken at the end of a step of that length
     (backward Euler): their parts linear in the velocities enter the resistance, kt dt on the
     tangential relative velocity of stuck contacts, kn dt on the normal one of contacts and
-    |dF/dh| dt = F dt / λ on that of repelling pairs, like dashpots. P: `params.PairParams`."""
+    |dF/dh| dt = F dt / λ on that of repelling pairs, like dashpots. P: `params.PairParams`.
+
+    A pair whose slots are −1 has no blocks (`matrix_pairs`); returns how many such pairs had
+    a non-zero resistance (0 unless the skin criterion failed)."""
     implicit = P.implicit > 0 and dt > 0.0
+    missing = 0
     q = np.zeros(6)
     R = np.zeros((6, 6))
     ge = np.zeros(6)
@@ -69,7 +73,8 @@ def pair_terms(pos, radius, pi, pj, slots, P, xi, state, dt, blocks, f_rp, f_c, 
             lubrication.resistance(dx, dy, c, R)
             dashpot.strain_forcing(ai, aj, dx, dy, dyij, c, ge, scratch)
             kn, kt = stiffness(ai, aj, P)
-            contact.spring_forces(ai, aj, dx, dy, h, xi[p, 0], xi[p, 1], kn, kt, f)
+            xt, yt = _history(xi, p, P)
+            contact.spring_forces(ai, aj, dx, dy, h, xt, yt, kn, kt, f)
             fn[p] = -kn * h
             if implicit:
                 _normal_damper(dx, dy, dyij, kn * dt, R, ge)
@@ -98,12 +103,43 @@ def pair_terms(pos, radius, pi, pj, slots, P, xi, state, dt, blocks, f_rp, f_c, 
             f_r[i, k] += fr_[k]
             f_r[j, k] += fr_[3 + k]
         s_ii, s_ij, s_ji, s_jj = slots[p, 0], slots[p, 1], slots[p, 2], slots[p, 3]
+        if s_ii < 0:              # a pair without blocks (matrix_pairs): R must be zero
+            nonzero = False
+            for a in range(6):
+                for b in range(6):
+                    nonzero = nonzero or R[a, b] != 0.0
+            missing += nonzero
+            continue
         for a in range(3):
             for b in range(3):
                 blocks[s_ii, a, b] += R[a, b]
                 blocks[s_ij, a, b] += R[a, 3 + b]
                 blocks[s_ji, a, b] += R[3 + a, b]
                 blocks[s_jj, a, b] += R[3 + a, 3 + b]
+    return missing
+
+
+def matrix_pairs(P, h: np.ndarray, skin: float) -> np.ndarray:
+    """Which pairs of a new pair list can put a term into the resistance matrix before the
+    next rebuild, given their gaps h at this one (bool, per pair). Lubrication acts out to the
+    list's reach, and so does the implicit scheme's repulsion damper: every pair. Otherwise
+    only contacts do (dashpot, implicit springs), and a pair whose gap is at least the skin
+    cannot touch before the next rebuild (the criterion that keeps the list itself valid,
+    Simulation._maybe_rebuild). The explicit repulsion is a right-hand side only: a scene
+    without lubrication gets no blocks for its repelling pairs."""
+    if P.lubrication > 0 or (P.implicit > 0 and P.repulsion > 0):
+        return np.ones(len(h), bool)
+    if P.contact > 0:
+        return h < skin
+    return np.zeros(len(h), bool)
+
+
+@njit(cache=True)
+def _history(xi, p, P):
+    """Pair p's tangential history (x, y); (0, 0) without friction, where xi has no columns."""
+    if P.mu > 0.0:
+        return xi[p, 0], xi[p, 1]
+    return 0.0, 0.0
 
 
 @njit(cache=True)
@@ -187,7 +223,8 @@ def pair_stress(pos, radius, pi, pj, P, xi, coef, active, dt, v, shear_rate, wit
                     ut += q[k] * vp[k]
                 _dipole(r, dx, dy, kt * dt * ut * dy, -kt * dt * ut * dx, out, 1)
             if forces == 1:
-                contact.spring_forces(ai, aj, dx, dy, h, xi[p, 0], xi[p, 1], kn, kt, f)
+                xt, yt = _history(xi, p, P)
+                contact.spring_forces(ai, aj, dx, dy, h, xt, yt, kn, kt, f)
                 _dipole(r, dx, dy, f[3], f[4], out, 2)
         elif coef[p, lubrication.XA] != 0.0:
             s[:] = 0.0
@@ -224,9 +261,11 @@ def advance_histories(pos_new, radius, pi, pj, P, xi, state, slip_last, v, omega
     next time step sees it (System::updateInteractions, max_sliding_velocity): a kept
     contact's slip of this step, and for a contact formed in the step the slip its pair's
     contact had when it last was one (slip_last, kept per pair while the pair stays within
-    LF-DEM's interaction range, the reduced gap P.cutoff; LF-DEM never resets it)."""
+    LF-DEM's interaction range, the reduced gap P.cutoff; LF-DEM never resets it).
+    Frictionless (μ = 0): xi has no columns and is not touched; slips stay 0."""
     vp = np.zeros(6)
     slip = 0.0
+    friction = P.mu > 0.0          # else xi has no columns (Simulation.history_width)
     stick_on_reversal = P.implicit > 0
     reach = P.cutoff if P.lubrication > 0 else 0.5     # scene.DEFAULT_REACH
     for p in range(len(pi)):
@@ -234,7 +273,9 @@ def advance_histories(pos_new, radius, pi, pj, P, xi, state, slip_last, v, omega
         dx, dy, r, h = _geometry(pos_new, radius, i, j)
         was = state[p]
         new_state, u = contact.NONE, 0.0
-        if was != contact.NONE and P.contact > 0:      # its slip of this step, as LF-DEM
+        if was != contact.NONE and P.contact > 0 and not friction:
+            new_state = contact.FRICTIONLESS    # no history to advance, no slip to keep
+        elif was != contact.NONE and P.contact > 0:    # its slip of this step, as LF-DEM
             for k in range(2):
                 vp[k] = v[i, k]
                 vp[3 + k] = v[j, k]
@@ -246,19 +287,20 @@ def advance_histories(pos_new, radius, pi, pj, P, xi, state, slip_last, v, omega
             new_state, u = contact.update_history(radius[i], radius[j], dxo, dyo, dx, dy, h,
                                                   xi[p], vp, dvx, dt, kn, kt, P.mu,
                                                   stick_on_reversal and was == contact.SLIDING)
-            if P.mu > 0.0:
-                slip_last[p] = u
+            slip_last[p] = u
         if P.contact == 0 or h >= 0.0:
-            xi[p, 0] = 0.0
-            xi[p, 1] = 0.0
+            if friction:
+                xi[p, 0] = 0.0
+                xi[p, 1] = 0.0
             state[p] = contact.NONE
             if 2.0 * h > reach * (radius[i] + radius[j]):
                 slip_last[p] = 0.0        # LF-DEM drops the pair's object, and its memory
             continue
         if was == contact.NONE:               # the contact formed during this step
-            xi[p, 0] = 0.0
-            xi[p, 1] = 0.0
-            state[p] = contact.NON_SLIDING if P.mu > 0.0 else contact.FRICTIONLESS
+            if friction:
+                xi[p, 0] = 0.0
+                xi[p, 1] = 0.0
+            state[p] = contact.NON_SLIDING if friction else contact.FRICTIONLESS
             slip = max(slip, slip_last[p])
             continue
         state[p] = new_state
@@ -418,9 +460,10 @@ def pair_forces(pos, radius, pi, pj, P, xi, coef, active, v, shear_rate, out):
                 out[p, 1] = fy + shear_rate * ge[1]
         if active[p] >= 1:
             kn, kt = stiffness(ai, aj, P)
-            contact.spring_forces(ai, aj, dx, dy, h, xi[p, 0], xi[p, 1], kn, kt, f)
+            xt, yt = _history(xi, p, P)
+            contact.spring_forces(ai, aj, dx, dy, h, xt, yt, kn, kt, f)
             out[p, 2] = -kn * h
-            out[p, 3] = kt * xi[p, 0]
-            out[p, 4] = kt * xi[p, 1]
+            out[p, 3] = kt * xt
+            out[p, 4] = kt * yt
         if P.repulsion > 0:
             out[p, 7] = repulsion.magnitude(ai, aj, h, P.f0, P.length, P.reach)

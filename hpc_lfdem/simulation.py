@@ -78,6 +78,14 @@ class Simulation:
         self.lx, self.ly = scene.box_lengths()
         self.area = self.lx * self.ly
         self.params = pair_params(scene)
+        P = self.params
+        # which velocity parts the scene has terms for: rate-proportional (lubrication,
+        # dashpots' and the implicit repulsion damper's affine forcing), contact springs,
+        # repulsion; the others are not solved and have no stress
+        self.parts = (bool(P.lubrication or P.contact or (P.implicit and P.repulsion)),
+                      bool(P.contact), bool(P.repulsion))
+        # columns of the tangential history ξ per pair: none without friction
+        self.history_width = 2 if P.contact and P.mu > 0 else 0
         # the choices a step makes, as objects (stepping.py, friction.py)
         self.scheme = stepping.scheme(scene)
         self.integrator = stepping.integrator(scene)
@@ -122,7 +130,7 @@ class Simulation:
         self.timers: dict[str, float] = defaultdict(float)   # seconds, by phase
         self.pi = np.zeros(0, dtype=np.int64)
         self.pj = np.zeros(0, dtype=np.int64)
-        self.xi = np.zeros((0, 2))
+        self.xi = np.zeros((0, self.history_width))
         self.state = np.zeros(0, dtype=np.int8)
         # per pair, the contact-point slip speed the pair's contact last had (LF-DEM keeps it
         # in the pair's object while the pair is within its interaction range, and its dt
@@ -158,6 +166,8 @@ class Simulation:
                 if len(self.pi) else np.zeros((0, 2), np.int64),
                 "xi": self.xi[keep], "state": self.state[keep],
                 "slip": self.slip_last[keep]}
+        if not self.history_width:
+            del hist["xi"]                # frictionless: nothing to carry
         if rebalance:
             self.domain.rebalance(self.pos[:, 1])
         arrays, rows = self.domain.migrate(
@@ -181,13 +191,16 @@ class Simulation:
         self.pi, self.pj = pair_list(self.pos_all, self.radius_all, self.gid_all, self.n,
                                      lub_cut, other, self.scene.run.skin)
         self._match_histories(rows["hist"])
-        ri, rj = self.row_all[self.pi], self.row_all[self.pj]
+        # blocks only for the pairs that can have a matrix term before the next rebuild
+        self.matrix = np.flatnonzero(assembly.matrix_pairs(P, self.gaps(), self.scene.run.skin))
+        ri, rj = self.row_all[self.pi[self.matrix]], self.row_all[self.pj[self.matrix]]
         rows_ = np.concatenate([ri, ri, rj, rj, self.row])
         cols_ = np.concatenate([ri, rj, ri, rj, self.row])
         pattern = Pattern(rows_, cols_)
-        m = len(self.pi)
-        self.slots = pattern.slots[:4 * m].reshape(4, m).T.copy()
-        self.diag_slots = pattern.slots[4 * m:].copy()
+        k = len(self.matrix)
+        self.slots = np.full((len(self.pi), 4), -1, np.int64)
+        self.slots[self.matrix] = pattern.slots[:4 * k].reshape(4, k).T
+        self.diag_slots = pattern.slots[4 * k:].copy()
         self.solver.set_pattern(self.n, pattern)
         self.disp_na = np.zeros((self.n, 2))
         self.build_strain = self.strain
@@ -197,7 +210,7 @@ class Simulation:
 
     def _match_histories(self, hist: dict[str, np.ndarray]) -> None:
         m = len(self.pi)
-        self.xi = np.zeros((m, 2))
+        self.xi = np.zeros((m, self.history_width))
         self.state = np.zeros(m, dtype=np.int8)
         self.slip_last = np.zeros(m)
         if len(hist["key"]) == 0 or m == 0:
@@ -212,7 +225,8 @@ class Simulation:
         if not np.all(found):
             raise RuntimeError("contact history lost at rebuild: a contact left the pair list "
                                "(the skin criterion was violated)")
-        self.xi[order[at]] = hist["xi"]
+        if self.history_width:
+            self.xi[order[at]] = hist["xi"]
         self.state[order[at]] = hist["state"]
         self.slip_last[order[at]] = hist["slip"]
 
@@ -241,9 +255,12 @@ class Simulation:
         coef = np.zeros((m, assembly.N_COEF))
         fn = np.zeros(m)
         active = np.zeros(m, dtype=np.int8)
-        assembly.pair_terms(self.pos_all, self.radius_all, self.pi, self.pj, self.slots,
-                            self.params, self.xi, self.state, dt, blocks, f_rp, f_c, f_r,
-                            coef, fn, active)
+        missing = assembly.pair_terms(self.pos_all, self.radius_all, self.pi, self.pj,
+                                      self.slots, self.params, self.xi, self.state, dt,
+                                      blocks, f_rp, f_c, f_r, coef, fn, active)
+        if missing:
+            raise RuntimeError(f"{missing} pairs came into contact without a matrix block "
+                               "(the skin criterion was violated)")
         assembly.drag_blocks(self.radius, self.n, self.diag_slots, blocks)
         if external is not None:
             f_c[:self.n] += external
@@ -253,10 +270,7 @@ class Simulation:
         grow = self.row_all[self.n:]
         t1 = time.perf_counter()
         # a term the scene leaves out has no right-hand side to solve (its velocities are 0)
-        P = self.params
-        used = [k for k, on in enumerate((P.lubrication or P.contact,
-                                          P.contact or external is not None, P.repulsion))
-                if on]
+        used = [k for k, on in enumerate(self.parts) if on or (k == 1 and external is not None)]
         x = np.zeros((self.n, 3, 3))
         if used:
             x[:, :, used] = s.solve_columns(f[:self.n][:, :, used], grow,
@@ -290,8 +304,10 @@ class Simulation:
                 active, dt)
         raw = np.zeros((3, 4, 3))
         for k, (strain, forces) in enumerate(((True, 0), (False, 1), (False, 2))):
-            assembly.pair_stress(*args, v_parts[k], 1.0 if strain else 0.0, strain, forces,
-                                 raw[k])
+            # a part at rest whose own terms the scene lacks has no pair stress
+            if self.parts[k] or np.any(v_parts[k]):
+                assembly.pair_stress(*args, v_parts[k], 1.0 if strain else 0.0, strain,
+                                     forces, raw[k])
         raw = allsum(self.comm, raw) * (SIX_PI / self.area)
         # rows of raw[k]: 0 lubrication, 1 dashpots (and implicit spring parts), 2 springs,
         # 3 repulsion (and its implicit part)
@@ -424,7 +440,7 @@ class Simulation:
             self.gid, self.pos = np.zeros(0, np.int64), np.zeros((0, 2))
             self.radius, self.vel = np.zeros(0), np.zeros((0, 3))
         self.pi = self.pj = np.zeros(0, np.int64)
-        self.xi, self.state = np.zeros((0, 2)), np.zeros(0, np.int8)
+        self.xi, self.state = np.zeros((0, self.history_width)), np.zeros(0, np.int8)
         self.slip_last = np.zeros(0)
         self.shift = float(sc["shift_build"])
         if same:
@@ -450,6 +466,8 @@ class Simulation:
         for k in self.CHECKPOINT_PAIRS:
             if k not in st["pairs"]:          # a checkpoint from before the key existed
                 continue
+            if k == "xi" and self.history_width == 0:   # frictionless: no history (an older
+                continue                                # checkpoint's are zeros)
             cur = getattr(self, k)
             cur[found] = st["pairs"][k][j[found]]
         saved_contacts = int(np.sum(st["pairs"]["state"] > 0))
@@ -493,12 +511,15 @@ class Simulation:
                              sol.xi, coef, active, sol.v, sol.shear_rate, out)
         return out
 
+    def gaps(self) -> np.ndarray:
+        """Surface gap h (in a) of every pair of the list at the current positions."""
+        d = self.pos_all[self.pj] - self.pos_all[self.pi]
+        return np.hypot(d[:, 0], d[:, 1]) - self.radius_all[self.pi] - self.radius_all[self.pj]
+
     def max_overlap(self) -> float:
         """Largest overlap −h (in a) of this rank's pairs, from the geometry, whatever the
         scene's terms (0 without overlaps)."""
-        d = self.pos_all[self.pj] - self.pos_all[self.pi]
-        h = np.hypot(d[:, 0], d[:, 1]) - self.radius_all[self.pi] - self.radius_all[self.pj]
-        return float(max(-np.min(h, initial=0.0), 0.0))
+        return float(max(-np.min(self.gaps(), initial=0.0), 0.0))
 
     def contacts(self):
         """Local contacts (h < 0) at the current positions: (gid pairs (k, 2), state (k,),
@@ -512,6 +533,7 @@ class Simulation:
         t = np.stack([-d[:, 1], d[:, 0]], 1)
         scale = 0.5 * (self.radius_all[i[c]] + self.radius_all[j[c]])   # assembly.stiffness
         kn, kt = self.params.kn * scale, self.params.kt * scale
-        ft = kt * np.sum(self.xi[c] * t, axis=1)
+        ft = (kt * np.sum(self.xi[c] * t, axis=1) if self.history_width
+              else np.zeros(len(kn)))
         keys = np.stack([self.gid_all[i[c]], self.gid_all[j[c]]], 1)
         return keys, self.state[c], -kn * h[c], ft
