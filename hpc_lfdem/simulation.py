@@ -191,8 +191,7 @@ class Simulation:
         self.pi, self.pj = pair_list(self.pos_all, self.radius_all, self.gid_all, self.n,
                                      lub_cut, other, self.scene.run.skin)
         self._match_histories(rows["hist"])
-        # blocks only for the pairs that can have a matrix term before the next rebuild
-        self.matrix = np.flatnonzero(assembly.matrix_pairs(P, self.gaps(), self.scene.run.skin))
+        self.matrix = np.flatnonzero(self.matrix_pairs())
         ri, rj = self.row_all[self.pi[self.matrix]], self.row_all[self.pj[self.matrix]]
         rows_ = np.concatenate([ri, ri, rj, rj, self.row])
         cols_ = np.concatenate([ri, rj, ri, rj, self.row])
@@ -207,6 +206,11 @@ class Simulation:
         self.pos_build, self.shift_build = self.pos.copy(), self.shift   # what set the layout
         self.rebuilds += 1
         self.timers["neighbours"] += time.perf_counter() - t0
+
+    def matrix_pairs(self) -> np.ndarray:
+        """Which pairs of the new list get matrix blocks: those that can have a matrix term
+        before the next rebuild (assembly.matrix_pairs)."""
+        return assembly.matrix_pairs(self.params, self.gaps(), self.scene.run.skin)
 
     def _match_histories(self, hist: dict[str, np.ndarray]) -> None:
         m = len(self.pi)

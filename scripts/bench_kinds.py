@@ -3,27 +3,51 @@ out cost nothing, so a frictionless or lubrication-free run is cheaper per step.
 
     python scripts/bench_kinds.py [--n 2000] [--steps 200] [--blocks 5] [--out FILE]
 
-One rank, one BLAS thread. Each scene warms up for 50 steps, then its steps are timed in
-blocks taken in turn over the scenes; the table gives the median ms per step over the blocks,
-the solve's share and the pairs listed per particle."""
+One rank, one BLAS thread. Each scene warms up for `--warm` steps, then its steps are timed in
+blocks taken in turn over the scenes, so that a change of machine load falls on all of them;
+the table gives the medians over the blocks of the wall and CPU ms per step, the CPU time
+relative to the paper's scene, the solve's share, the pairs listed and the pairs with matrix
+blocks per particle, and the floating-point operations of the last factorisation (MUMPS'
+count: what the pattern costs, whatever the load). The last row is the contact-only scene with blocks for every listed
+pair, as before repelling pairs lost theirs (the same run, for the ratio)."""
 from __future__ import annotations
 
 import argparse
 import os
 import statistics
+import subprocess
 import sys
 import time
 from pathlib import Path
 
+import numpy as np
 from mpi4py import MPI
 
 from hpc_lfdem import scene
 from hpc_lfdem.simulation import Simulation
 
 ROOT = Path(__file__).resolve().parents[1]
-KINDS = {"paper (lubrication, friction, repulsion)": "paper_N500.toml",
-         "frictionless (mu = 0)": "frictionless.toml",
-         "contact only (no lubrication)": "contact_only.toml"}
+
+
+class EveryPair(Simulation):
+    """Matrix blocks for every listed pair, zero ones included (the earlier pattern)."""
+
+    def matrix_pairs(self):
+        return np.ones(len(self.pi), bool)
+
+
+PAPER = "paper (lubrication, friction, repulsion)"
+KINDS = {PAPER: ("paper_N500.toml", Simulation),
+         "frictionless (mu = 0)": ("frictionless.toml", Simulation),
+         "contact only (no lubrication)": ("contact_only.toml", Simulation),
+         "contact only, blocks for every pair": ("contact_only.toml", EveryPair)}
+
+
+def uptime() -> str:
+    try:
+        return subprocess.run(["uptime"], capture_output=True, text=True).stdout.strip()
+    except OSError:
+        return "load average %.2f, %.2f, %.2f" % os.getloadavg()
 
 
 def main(argv=None) -> int:
@@ -34,29 +58,35 @@ def main(argv=None) -> int:
     ap.add_argument("--warm", type=int, default=50)
     ap.add_argument("--out", default=str(ROOT / "bench_results" / "kinds.txt"))
     a = ap.parse_args(argv)
-    sims, times, solve = {}, {}, {}
-    for name, file in KINDS.items():
+    before = uptime()
+    sims, wall, cpu, solve = {}, {}, {}, {}
+    for name, (file, kind) in KINDS.items():
         text = (ROOT / "scenes" / file).read_text()
-        sims[name] = Simulation(scene.load(text, [f"particles.N={a.n}"]), MPI.COMM_SELF)
+        sims[name] = kind(scene.load(text, [f"particles.N={a.n}"]), MPI.COMM_SELF)
         for _ in range(a.warm):
             sims[name].step()
-        times[name], solve[name] = [], []
+        wall[name], cpu[name], solve[name] = [], [], []
     for _ in range(a.blocks):
         for name, sim in sims.items():
             sim.timers.clear()
-            t = time.perf_counter()
+            t, c = time.perf_counter(), time.process_time()
             for _ in range(a.steps):
                 sim.step()
-            w = time.perf_counter() - t
-            times[name].append(1e3 * w / a.steps)
+            w, c = time.perf_counter() - t, time.process_time() - c
+            wall[name].append(1e3 * w / a.steps)
+            cpu[name].append(1e3 * c / a.steps)
             solve[name].append(sim.timers["solve"] / w)
-    load = os.getloadavg()[0]
-    lines = [f"# bench_kinds N = {a.n}, {a.blocks} blocks of {a.steps} steps, one rank, "
-             f"load average {load:.2f}",
-             f"{'scene':<42} {'ms/step':>8} {'solve':>6} {'pairs/particle':>15}"]
+    med = {name: statistics.median(cpu[name]) for name in sims}
+    lines = [f"# bench_kinds N = {a.n}, {a.blocks} blocks of {a.steps} steps (after {a.warm}), "
+             "one rank, one thread; medians over the blocks",
+             f"# uptime before: {before}", f"# uptime after:  {uptime()}",
+             f"{'scene':<42} {'wall ms':>8} {'CPU ms':>7} {'CPU/paper':>9} {'solve':>6} "
+             f"{'pairs/p':>8} {'blocks/p':>8} {'factor Mflop':>12}"]
     for name, sim in sims.items():
-        lines.append(f"{name:<42} {statistics.median(times[name]):8.2f} "
-                     f"{statistics.median(solve[name]):6.0%} {len(sim.pi) / sim.n:15.2f}")
+        lines.append(f"{name:<42} {statistics.median(wall[name]):8.2f} {med[name]:7.2f} "
+                     f"{med[name] / med[PAPER]:9.2f} {statistics.median(solve[name]):6.0%} "
+                     f"{len(sim.pi) / sim.n:8.2f} {len(sim.matrix) / sim.n:8.2f} "
+                     f"{sim.solver.factor_stats().get('flops', float('nan')) / 1e6:12.1f}")
     text = "\n".join(lines)
     print(text)
     os.makedirs(os.path.dirname(os.path.abspath(a.out)), exist_ok=True)

@@ -60,15 +60,20 @@ def test_repulsion_only_explicit_scene_is_diagonal():
     assert len(sim.pi) > 0 and sim.solver.pattern.n_blocks == sim.n
 
 
-def test_leaving_out_zero_blocks_changes_the_solve_by_round_off(monkeypatch):
-    """The same contact-only state solved with the matrix of every listed pair (zero blocks for
-    the repelling ones, as before) and with blocks for the pairs that can touch only."""
+class EveryPair(Simulation):
+    """Blocks for every listed pair, zero ones included (as before)."""
+
+    def matrix_pairs(self):
+        return np.ones(len(self.pi), bool)
+
+
+def test_leaving_out_zero_blocks_changes_the_solve_by_round_off():
+    """The same contact-only state solved with the matrix of every listed pair and with
+    blocks for the pairs that can touch only."""
     lean = example("contact_only.toml", n=300)
     for _ in range(10):
         lean.step()
-    full_pairs = lambda P, h, skin: np.ones(len(h), bool)   # noqa: E731
-    monkeypatch.setattr(assembly, "matrix_pairs", full_pairs)
-    full = Simulation(lean.scene, MPI.COMM_SELF, restore=_state(lean))
+    full = EveryPair(lean.scene, MPI.COMM_SELF, restore=_state(lean))
     assert full.solver.pattern.n_blocks > lean.solver.pattern.n_blocks
     a, b = lean.solve(), full.solve()
     scale = np.abs(a.v).max()
