@@ -1,5 +1,5 @@
 """Cost per step of each kind of scene (the example scenes of scenes/): terms a scene leaves
-out cost nothing, so a frictionless or lubrication-free run is cheaper per step.
+out cost nothing, so a scene pays only for what it has.
 
     python scripts/bench_kinds.py [--n 2000] [--steps 200] [--blocks 5] [--out FILE]
 
@@ -8,8 +8,9 @@ blocks taken in turn over the scenes, so that a change of machine load falls on 
 the table gives the medians over the blocks of the wall and CPU ms per step, the CPU time
 relative to the paper's scene, the solve's share, the pairs listed and the pairs with matrix
 blocks per particle, and the floating-point operations of the last factorisation (MUMPS'
-count: what the pattern costs, whatever the load). The last row is the contact-only scene with blocks for every listed
-pair, as before repelling pairs lost theirs (the same run, for the ratio)."""
+count: what the pattern costs, whatever the load). The last row is the contact-only scene
+with blocks for every listed pair, as before repelling pairs lost theirs (the same run, for
+the ratio)."""
 from __future__ import annotations
 
 import argparse
