@@ -101,7 +101,7 @@ def test_touching_and_overlapping_start(tmp_path, capsys):
 
 
 # Measured once (one run each, load 4-7 on the shared machine): N = 8000, 2000 steps, 621 s;
-# strain 20 at N = 500, about 200,000 steps, 2997 s. Both ended cleanly (status finished).
+# strain 20 at N = 500, about 200,000 steps, 2997 s. Both passed the contract below.
 @pytest.mark.slow
 @pytest.mark.parametrize("case", [["particles.N=8000"], ["run.strain=20.0"]])
 def test_large_and_long(case, tmp_path, capsys):
