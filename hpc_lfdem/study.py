@@ -22,8 +22,15 @@ A study file (TOML):
 A workspace DIR holds study.toml and base_scene.toml (copies), points.txt (line k: the
 point of array task k) and points/NAME/ per point (NAME from the parameters, e.g.
 N500_phi0.7800_s100_mu1_seed1) with point.json (its parameters), run.h5, log.txt and
-state.json (what the runner found: finished, jammed, failed). analysis/ and figures/ are
-written by `analyze` and `figures`.
+state.json (what the runner found: finished, jammed, failed, stopped). analysis/ and
+figures/ are written by `analyze` and `figures`.
+
+Stopping (`study run`): SIGTERM, SIGINT or SIGUSR1 to the runner is passed on, as SIGUSR1,
+to every run or analysis it has started (they are child processes, each in its own session
+so that a terminal's Ctrl-C reaches only the runner; SIGUSR1 because mpirun forwards it to
+its ranks and not SIGTERM); the runner waits for them to end (a run stops at its next step
+with a final snapshot and checkpoint, exit 75), starts no new point and exits 75 itself.
+The next `study run` continues every point from its checkpoint.
 """
 from __future__ import annotations
 
@@ -32,8 +39,10 @@ import itertools
 import json
 import os
 import shutil
+import signal
 import subprocess
 import sys
+import threading
 import time
 import tomllib
 from concurrent.futures import ThreadPoolExecutor
@@ -50,6 +59,9 @@ COST_EXPONENT = 1.13
 STUDY_DEFAULTS = dict(name="study", base_scene="", transient=1.0, sample=2.0, ranks=1,
                       max_steps=0, jammed_viscosity=1e5, timeout=0.0)
 GRID_KEYS = ("phi", "stress", "mu", "N", "seed")
+EXIT_STOPPED = 75            # as `hpc-lfdem run`: stopped by a signal, run again to continue
+STOP_SIGNALS = (signal.SIGTERM, signal.SIGINT, signal.SIGUSR1)
+STOP_GRACE = 600.0           # seconds a child has, after its SIGUSR1, before SIGKILL
 
 
 @dataclass(frozen=True)
@@ -255,11 +267,65 @@ def _env() -> dict:
     return env
 
 
-def run_point(workdir: str, p: Point, settings: dict) -> str:
-    """Bring one point to 'finished' (or jammed / failed); returns its status."""
+class Children:
+    """The child processes (runs, analyses) of a runner and whether it was told to stop.
+    `stop` is the signal handler: it asks every child to stop (SIGUSR1) and keeps new
+    points from starting."""
+
+    def __init__(self):
+        self.procs: set[subprocess.Popen] = set()
+        self.stopping = 0                # the signal that asked for the stop (0: none)
+
+    def stop(self, signum, frame=None) -> None:
+        self.stopping = signum
+        for proc in list(self.procs):    # a copy: a worker may add or remove meanwhile
+            _tell(proc)
+
+    def run(self, cmd: list[str], log, timeout: float | None = None):
+        """Run cmd to its end; its exit code, or 'timeout' when it ran out of time (it was
+        then asked to stop, so it wrote its final snapshot and checkpoint)."""
+        if self.stopping:
+            return None
+        # own session: a terminal's SIGINT goes to the runner only (which passes it on as
+        # SIGUSR1: an mpirun given SIGINT would kill its ranks 1 s later)
+        proc = subprocess.Popen(cmd, stdout=log, stderr=subprocess.STDOUT, env=_env(),
+                                start_new_session=True)
+        self.procs.add(proc)
+        try:
+            if self.stopping:            # a signal came between the check and the add
+                _tell(proc)
+            try:
+                return proc.wait(timeout=timeout)
+            except subprocess.TimeoutExpired:
+                _tell(proc)
+            try:
+                proc.wait(timeout=STOP_GRACE)
+            except subprocess.TimeoutExpired:
+                proc.kill()
+                proc.wait()
+            return "timeout"
+        finally:
+            if proc.poll() is None:      # the runner itself is going down (an exception)
+                _tell(proc)
+            self.procs.discard(proc)
+
+
+def _tell(proc: subprocess.Popen) -> None:
+    try:
+        proc.send_signal(signal.SIGUSR1)
+    except ProcessLookupError:
+        pass
+
+
+def run_point(workdir: str, p: Point, settings: dict, children: Children | None = None) -> str:
+    """Bring one point to 'finished' (or jammed / failed); returns its status, or 'stopped'
+    when the runner was told to stop (the point is then left to be continued)."""
+    children = children or Children()
     status = point_status(workdir, p, settings)
     if status in ("finished", "jammed"):
         return status
+    if children.stopping:
+        return "stopped"
     d = point_dir(workdir, p)
     path = os.path.join(d, "run.h5")
     log = open(os.path.join(d, "log.txt"), "a", encoding="utf-8")
@@ -271,11 +337,11 @@ def run_point(workdir: str, p: Point, settings: dict) -> str:
             log.write(f"$ {' '.join(cmd)}\n")
             log.flush()
             timeout = float(settings.get("timeout") or 0) or None
-            try:
-                rc = subprocess.run(cmd, stdout=log, stderr=subprocess.STDOUT, env=_env(),
-                                    timeout=timeout).returncode
-            except subprocess.TimeoutExpired:
-                rc = "timeout"
+            rc = children.run(cmd, log, timeout)
+            if children.stopping:
+                # whatever the code (75; or the signal's, if it came before the run had set
+                # its handlers, when it had written nothing): continued from the files
+                return _stopped(d, rc, t0)
             prog = run_progress(path)
             target = settings["transient"] + settings["sample"]
             if not prog or (rc != 0 and rc != "timeout"):
@@ -294,7 +360,9 @@ def run_point(workdir: str, p: Point, settings: dict) -> str:
         cmd = _launcher(1) + ["rigidity", path]
         log.write(f"$ {' '.join(cmd)}\n")
         log.flush()
-        rc = subprocess.run(cmd, stdout=log, stderr=subprocess.STDOUT, env=_env()).returncode
+        rc = children.run(cmd, log)
+        if children.stopping:            # the run file is as it was or complete (journal)
+            return _stopped(d, rc, t0)
         if rc != 0:
             _write_state(d, status="failed", step="rigidity", returncode=rc)
             return "failed"
@@ -304,10 +372,35 @@ def run_point(workdir: str, p: Point, settings: dict) -> str:
         log.close()
 
 
+def _stopped(d: str, rc, t0: float) -> str:
+    _write_state(d, status="stopped", returncode=rc, seconds=time.time() - t0)
+    return "stopped"
+
+
+class _Handlers:
+    """Children.stop as the handler of the stop signals for a `with` block (main thread
+    only: Python runs handlers there; elsewhere the caller's handlers stay)."""
+
+    def __init__(self, children: Children):
+        self.children, self.previous = children, {}
+
+    def __enter__(self):
+        if threading.current_thread() is threading.main_thread():
+            for s in STOP_SIGNALS:
+                self.previous[s] = signal.signal(s, self.children.stop)
+        return self
+
+    def __exit__(self, *exc):
+        for s, h in self.previous.items():
+            signal.signal(s, h)
+        return False
+
+
 def run_all(workdir: str, jobs: int | None = None, index: int | None = None,
             quiet: bool = False) -> dict[str, str]:
     """Run every point not finished (or only point `index` of points.txt), `jobs` at a time
-    (default: the machine's cores over the ranks per point). Returns name -> status."""
+    (default: the machine's cores over the ranks per point). Returns name -> status
+    ('stopped' for the points a stop signal left unfinished: see the module's doc)."""
     settings, points = open_workspace(workdir)
     if index is not None:
         points = [points[index]]
@@ -315,16 +408,20 @@ def run_all(workdir: str, jobs: int | None = None, index: int | None = None,
     todo = [p for p in points if point_status(workdir, p, settings) not in
             ("finished", "jammed")]
     out = {p.name: point_status(workdir, p, settings) for p in points}
+    children = Children()
 
     def one(p):
-        s = run_point(workdir, p, settings)
+        s = run_point(workdir, p, settings, children)
         if not quiet:
             print(f"{p.name}: {s}", flush=True)
         return p.name, s
 
-    with ThreadPoolExecutor(max_workers=jobs) as pool:
+    with _Handlers(children), ThreadPoolExecutor(max_workers=jobs) as pool:
         for name, s in pool.map(one, todo):
             out[name] = s
+    if children.stopping and not quiet:
+        print(f"study: stopped by {signal.Signals(children.stopping).name}; "
+              f"continue with: hpc-lfdem study run {workdir}", file=sys.stderr, flush=True)
     return out
 
 
@@ -421,6 +518,8 @@ def main(args) -> int:
                   f"∝ N^{COST_EXPONENT})")
         elif args.action == "run":
             res = run_all(args.dir, args.jobs, args.index)
+            if "stopped" in res.values():
+                return EXIT_STOPPED
             bad = [k for k, v in res.items() if v in ("failed", "unfinished")]
             return 1 if bad else 0
         elif args.action == "status":

@@ -1,6 +1,8 @@
 """Observables of one state point (φ, σ, μ, N) from its run files (one per seed).
 
-Steady state: rows and snapshots with strain > `transient` (strain units).
+Steady state: rows and snapshots with strain > `transient` (strain units). A snapshot
+with reason 'stop' (the final snapshot of a run stopped by a signal, off the snapshot grid)
+is left out.
 
 Rigidity (per snapshot, from /rigidity):
 - f_rig = ⟨m_rig⟩, m_rig the bulk-rigid fraction of particles (docs/rigidity.md);
@@ -158,8 +160,14 @@ def analyse_point(paths: list[str], transient: float, bin_strain: float = 0.05,
             rig = run.rigidity
             if rig is not None and rig.summary:
                 s = rig.summary
-                keep = np.abs(s["snapshot_strain"]) > transient
-                names = [f"{int(k):06d}" for k in s["snapshot"][keep]]
+                # a stopped run's final snapshot (a resume continues after it) is off the
+                # snapshot grid: left out, so a stopped and resumed run gives the result
+                # of the run that was not stopped
+                stops = {x.name for x in run.snapshots if x.reason == "stop"}
+                names = [f"{int(k):06d}" for k in s["snapshot"]]
+                keep = (np.abs(s["snapshot_strain"]) > transient) & np.array(
+                    [x not in stops for x in names], bool)
+                names = [x for x, k in zip(names, keep) if k]
                 seed["m"] = s["m_rig"][keep]
                 seed["largest"] = s["largest"][keep] / n_part
                 seed["spans"] = (s["spans"][keep] > 0).astype(float)
