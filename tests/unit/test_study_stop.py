@@ -29,7 +29,7 @@ STUDY = """[study]
 name = "stop"
 base_scene = "{base}"
 transient = 0.02
-sample = 0.28
+sample = {sample}
 ranks = {ranks}
 max_steps = 3000
 [[grid]]
@@ -51,10 +51,10 @@ def env():
     return e
 
 
-def workspace(tmp, name, ranks=1):
+def workspace(tmp, name, ranks=1, sample=0.28):
     f = tmp / f"{name}.toml"
     f.write_text(STUDY.format(base=os.path.join(ROOT, "studies", "demo_base.toml"),
-                              ranks=ranks))
+                              ranks=ranks, sample=sample))
     ws = str(tmp / name)
     assert cli.main(["study", "init", str(f), ws]) == 0
     settings, points = study.open_workspace(ws)
@@ -149,15 +149,16 @@ def test_signal_to_the_runner_stops_the_point_and_it_resumes_bitwise(tmp_path, r
 
 
 @pytest.mark.skipif(shutil.which("mpirun") is None, reason="no mpirun")
-def test_usr1_to_the_runner_of_a_two_rank_point(tmp_path):
-    """ranks = 2: the run is `mpirun -n 2 ...`, which passes SIGUSR1 to its ranks (SIGTERM it
-    would not: docs/format.md, "Launchers")."""
-    ws, settings, p = workspace(tmp_path, "ws2", ranks=2)
+def test_ctrl_c_to_the_runner_of_a_two_rank_point(tmp_path):
+    """ranks = 2: the run is `mpirun -n 2 ...`, which passes SIGUSR1 to its ranks (SIGINT or
+    SIGTERM it would not: docs/format.md, "Launchers"). Ctrl-C in a terminal: SIGINT to the
+    runner's whole process group, which must not include the mpirun."""
+    ws, settings, p = workspace(tmp_path, "ws2", ranks=2, sample=0.08)   # 2 ranks: slower
     proc = subprocess.Popen([sys.executable, "-m", "hpc_lfdem.cli", "study", "run", ws],
                             cwd=ROOT, env=env(), stdout=subprocess.PIPE,
-                            stderr=subprocess.PIPE, text=True)
+                            stderr=subprocess.PIPE, text=True, start_new_session=True)
     wait_for_snapshots(proc, run_file(ws, p), 3)
-    proc.send_signal(signal.SIGTERM)
+    os.killpg(proc.pid, signal.SIGINT)
     out, err = proc.communicate(timeout=120)
     assert proc.returncode == 75, out + err
     check_stopped(ws, settings, p)
