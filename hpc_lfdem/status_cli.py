@@ -77,6 +77,15 @@ def read_status(path: str, window: float = 0.2, tries: int = 5) -> dict:
             "checkpoint": os.path.exists(path + ".ckpt") or os.path.exists(path + ".ckpt.prev")}
 
 
+def writer_running(attrs: dict) -> bool:
+    """True when a run file's root attrs say a run is writing it now: status 'running' with
+    a recent heartbeat or a live writer on this host."""
+    if str(attrs.get("status", "")) != "running":
+        return False
+    beat = float(attrs.get("heartbeat", 0.0))
+    return bool(beat and time.time() - beat <= STALE_SECONDS) or _alive(attrs)
+
+
 def _alive(attrs: dict) -> bool:
     """True when the writer's pid is alive on this host (unknown hosts: False)."""
     if str(attrs.get("host", "")) != socket.gethostname():

@@ -1,12 +1,15 @@
 """Reading contact networks from run files and writing the /rigidity results (docs/rigidity.md)."""
 from __future__ import annotations
 
+import os
+
+import h5py
 import numpy as np
 
 from hpc_lfdem.rigidity.clusters import RigidClusters, bonds_from_state
 from hpc_lfdem.rigidity.spanning import spanning
 
-TMP, OLD = "rigidity_incomplete", "rigidity_replaced"
+TMP, OLD = "rigidity_incomplete", "rigidity_replaced"   # groups earlier versions used
 
 
 def snapshot_names(f) -> list[str]:
@@ -33,15 +36,15 @@ def cluster_spans(res: RigidClusters, snap: dict, Lx: float | None, Ly: float | 
                     snap["shear_shift"]).astype(np.int8)
 
 
-def begin(f):
-    """Fresh temporary results group (a leftover of a crashed run is discarded)."""
-    if TMP in f:
-        del f[TMP]
-    return f.create_group(TMP)
+def results_file(tag: str):
+    """An HDF5 file in memory for the results while they are computed (nothing reaches the
+    run file before `merge`); its /rigidity is the group to fill."""
+    mem = h5py.File(f"{tag}.rigidity-{os.getpid()}", "w", driver="core", backing_store=False)
+    return mem, mem.create_group("rigidity")
 
 
 def write_snapshot(tmp, name: str, res: RigidClusters, span: np.ndarray) -> dict:
-    """Write /<tmp>/<name>/{label, bulk, sizes, spans} and attrs; returns the summary row."""
+    """Write <tmp>/<name>/{label, bulk, sizes, spans} and attrs; returns the summary row."""
     g = tmp.create_group(name)
     g.create_dataset("label", data=res.label, compression="gzip")
     g.create_dataset("bulk", data=res.bulk, compression="gzip")
@@ -56,9 +59,10 @@ def write_snapshot(tmp, name: str, res: RigidClusters, span: np.ndarray) -> dict
     return row
 
 
-def commit(f, tmp, names: list[str], strains: list[float], rows: list[dict], meta: dict) -> None:
-    """Write /<tmp>/summary, then swap <tmp> in as /rigidity (old results removed last)."""
-    s = tmp.create_group("summary")
+def write_summary(g, names: list[str], strains: list[float], rows: list[dict],
+                  meta: dict) -> None:
+    """/rigidity/summary (one row per snapshot) and the /rigidity attrs."""
+    s = g.create_group("summary")
     s.create_dataset("snapshot", data=np.array([int(x) for x in names], np.int64))
     s.create_dataset("snapshot_strain", data=np.array(strains, np.float64))
     for key in ("m_rig", "n_independent", "n_redundant", "n_floppy", "n_clusters",
@@ -66,13 +70,21 @@ def commit(f, tmp, names: list[str], strains: list[float], rows: list[dict], met
         dtype = np.float64 if key == "m_rig" else np.int64
         s.create_dataset(key, data=np.array([r[key] for r in rows], dtype))
     for k, v in meta.items():
-        tmp.attrs[k] = v
-    f.flush()
-    if OLD in f:
-        del f[OLD]
-    if "rigidity" in f:
-        f.move("rigidity", OLD)
-    f.move(TMP, "rigidity")
-    if OLD in f:
-        del f[OLD]
-    f.flush()
+        g.attrs[k] = v
+
+
+def merge(path: str, mem) -> None:
+    """Put mem's /rigidity into the run file as /rigidity, replacing the old one, in one
+    journaled write session (io/journal.py): a kill at any moment leaves the run file as it
+    was or with the new results complete. Space is reserved first, so a full disk raises
+    OSError here with the file untouched."""
+    from hpc_lfdem.io import journal
+    from hpc_lfdem.io.runfile import _reserve
+    mem.flush()
+    journal.recover(path)               # a run's session cut after its journal
+    _reserve(path, 2 * mem.id.get_filesize() + (1 << 16))
+    with journal.Session(path) as f:
+        for old in ("rigidity", TMP, OLD):     # TMP, OLD: leftovers of earlier versions
+            if old in f:
+                del f[old]
+        f.copy(mem["rigidity"], f, name="rigidity")

@@ -3,6 +3,7 @@ import argparse
 
 import h5py
 import numpy as np
+import pytest
 
 from hpc_lfdem.rigidity import cli, rigid_clusters
 from hpc_lfdem.rigidity.clusters import bonds_from_state
@@ -190,3 +191,94 @@ def test_lfdem_reader_without_state_column_is_a_clear_error(tmp_path, capsys):
 def test_rigidity_of_a_missing_file_is_a_clear_error(tmp_path, capsys):
     assert cli.run(parse(["rigidity", str(tmp_path / "nope.h5")])) == 2
     assert "nope.h5" in capsys.readouterr().out
+
+
+def test_the_run_file_is_only_read_until_the_results_are_complete(tmp_path, monkeypatch):
+    """Nothing reaches the run file before the one write session at the end: an analysis
+    that dies half-way leaves every byte as it was."""
+    snaps, Lx, Ly = snapshots()
+    path = str(tmp_path / "run.h5")
+    write_run_file(path, snaps, Lx, Ly)
+    before = open(path, "rb").read()
+    from hpc_lfdem.rigidity import store
+    original = store.write_snapshot
+    calls = []
+
+    def failing(*a):
+        calls.append(1)
+        if len(calls) == 2:
+            raise RuntimeError("simulated crash")
+        return original(*a)
+
+    monkeypatch.setattr(store, "write_snapshot", failing)
+    try:
+        cli.run(parse(["rigidity", path]))
+    except RuntimeError:
+        pass
+    assert len(calls) == 2 and open(path, "rb").read() == before
+
+
+def test_a_full_disk_at_the_write_is_exit_74_and_the_file_as_it_was(tmp_path, monkeypatch,
+                                                                    capsys):
+    import errno
+
+    from hpc_lfdem.io import runfile
+    snaps, Lx, Ly = snapshots()
+    path = str(tmp_path / "run.h5")
+    write_run_file(path, snaps, Lx, Ly)
+    before = open(path, "rb").read()
+
+    def full(p, n):
+        raise OSError(errno.ENOSPC, "No space left on device", p)
+
+    monkeypatch.setattr(runfile, "_reserve", full)
+    assert cli.run(parse(["rigidity", path])) == 74
+    out = capsys.readouterr().out
+    assert "No space left" in out and "as it was" in out
+    assert open(path, "rb").read() == before
+
+
+def test_a_run_file_being_written_is_refused(tmp_path, capsys):
+    import os
+    import socket
+    import time
+    snaps, Lx, Ly = snapshots()
+    path = str(tmp_path / "run.h5")
+    write_run_file(path, snaps, Lx, Ly)
+    with h5py.File(path, "a") as f:          # as a live run leaves it between sessions
+        f.attrs.update(status="running", heartbeat=time.time(), pid=os.getpid(),
+                       host=socket.gethostname())
+    before = open(path, "rb").read()
+    assert cli.run(parse(["rigidity", path])) == 2
+    assert "a run is writing it" in capsys.readouterr().out
+    assert open(path, "rb").read() == before
+    with h5py.File(path, "a") as f:          # a dead one (no heartbeat, no process): fine
+        f.attrs.update(heartbeat=time.time() - 1000, pid=2 ** 22 + 17)
+    assert cli.run(parse(["rigidity", path])) == 0
+
+
+def test_a_read_only_run_file_is_refused_before_any_work(tmp_path, capsys):
+    import os
+    snaps, Lx, Ly = snapshots()
+    path = str(tmp_path / "run.h5")
+    write_run_file(path, snaps, Lx, Ly)
+    os.chmod(path, 0o444)
+    if os.access(path, os.W_OK):
+        pytest.skip("root may write read-only files")
+    assert cli.run(parse(["rigidity", path])) == 2
+    assert "not writable" in capsys.readouterr().out
+
+
+def test_lfdem_out_is_replaced_whole_or_not_at_all(tmp_path, monkeypatch):
+    src = tmp_path / "int_small.dat"
+    src.write_text(NEW_LAYOUT)
+    out = str(tmp_path / "out.h5")
+    assert cli.run(parse(["rigidity", "--lfdem", str(src), "--out", out])) == 0
+    before = open(out, "rb").read()
+
+    def cut(a, b):
+        raise OSError("simulated kill before the rename")
+
+    monkeypatch.setattr(cli.os, "replace", cut)
+    assert cli.run(parse(["rigidity", "--lfdem", str(src), "--out", out])) == 74
+    assert open(out, "rb").read() == before
