@@ -30,7 +30,9 @@ to every run or analysis it has started (they are child processes, each in its o
 so that a terminal's Ctrl-C reaches only the runner; SIGUSR1 because mpirun forwards it to
 its ranks and not SIGTERM); the runner waits for them to end (a run stops at its next step
 with a final snapshot and checkpoint, exit 75), starts no new point and exits 75 itself.
-The next `study run` continues every point from its checkpoint.
+The next `study run` continues every point from its checkpoint. Exit codes of `study run`:
+0 every point finished or jammed, 75 stopped by a signal, 1 a point failed or is left
+unfinished (its log.txt says why), 2 bad input.
 """
 from __future__ import annotations
 

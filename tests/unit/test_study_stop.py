@@ -216,3 +216,21 @@ def test_study_array_task_resubmits_itself_until_the_point_is_done(tmp_path, ref
     assert resumes == 1
     assert np.array_equal(ts["time"], rts["time"]) and np.array_equal(ts["viscosity"],
                                                                       rts["viscosity"])
+
+
+def test_a_point_out_of_time_is_stopped_cleanly(tmp_path):
+    """[study] timeout: the run is asked to stop (SIGUSR1) rather than killed, so its file
+    ends with a final snapshot and a checkpoint, and the point is left to be continued."""
+    ws, settings, p = workspace(tmp_path, "wst", sample=5.0)
+    text = open(os.path.join(ws, "study.toml")).read().replace(
+        "max_steps = 3000", "max_steps = 3000\ntimeout = 8")
+    open(os.path.join(ws, "study.toml"), "w").write(text)
+    settings, _ = study.open_workspace(ws)
+    assert study.run_point(ws, p, settings) == "unfinished"
+    with h5py.File(run_file(ws, p), "r") as f:
+        assert f.attrs["status"] == "stopped"
+        n = f["timeseries/strain"].shape[0]
+        last = f["snapshots"][sorted(f["snapshots"])[-1]]
+        assert last.attrs["reason"] == "stop" and last.attrs["step"] == n
+    _, ck = checkpoint.latest(run_file(ws, p))
+    assert ck["scalars"]["steps"] == n
