@@ -218,12 +218,13 @@ def test_study_array_task_resubmits_itself_until_the_point_is_done(tmp_path, ref
                                                                       rts["viscosity"])
 
 
-def test_a_point_out_of_time_is_stopped_cleanly(tmp_path):
+def test_a_point_out_of_time_is_stopped_cleanly(tmp_path, reference):
     """[study] timeout: the run is asked to stop (SIGUSR1) rather than killed, so its file
-    ends with a final snapshot and a checkpoint, and the point is left to be continued."""
+    ends with a final snapshot and a checkpoint, and the point is left to be continued.
+    (After the reference: numba's kernels are compiled, the start-up takes seconds.)"""
     ws, settings, p = workspace(tmp_path, "wst", sample=5.0)
     text = open(os.path.join(ws, "study.toml")).read().replace(
-        "max_steps = 3000", "max_steps = 3000\ntimeout = 8")
+        "max_steps = 3000", "max_steps = 30000\ntimeout = 10")
     open(os.path.join(ws, "study.toml"), "w").write(text)
     settings, _ = study.open_workspace(ws)
     assert study.run_point(ws, p, settings) == "unfinished"
