@@ -83,7 +83,8 @@ class Snapshot:
     """One configuration (/snapshots/NNNNNN). Attributes read from the file on first use.
 
     name: 'NNNNNN'; strain, time, shear_shift (Lees–Edwards x offset of the image above, in a),
-    step; reason ('' on the snapshot_every grid, 'stop' or 'end' for a final one); position (N, 2) and radius (N,) in a; velocity (N, 2); omega (N,); contact_i,
+    step; reason ('' on the snapshot_every grid, 'stop' or 'end' for a final one);
+    position (N, 2) and radius (N,) in a; velocity (N, 2); omega (N,); contact_i,
     contact_j (M,) int64 global ids, i < j; contact_state (M,) int8 (1 frictionless,
     2 non-sliding, 3 sliding); force_normal, force_tangential (M,) in F0.
     """

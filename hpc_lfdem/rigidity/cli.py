@@ -101,8 +101,6 @@ def open_run_file(path: str):
 
 
 def run(args) -> int:
-    import h5py
-
     comm = _comm()
     root = comm is None or comm.rank == 0
     if (args.run is None) == (args.lfdem is None):
