@@ -88,6 +88,20 @@ def wait_for_snapshots(proc, path, n, timeout=180):
     raise AssertionError(f"no {n} snapshots in {path} after {timeout} s")
 
 
+def gone(pid, timeout=10.0):
+    """The process has exited (a zombie not yet reaped counts as exited)."""
+    deadline = time.time() + timeout
+    while time.time() < deadline:
+        try:
+            with open(f"/proc/{pid}/stat") as fh:
+                if fh.read().rsplit(")", 1)[1].split()[0] == "Z":
+                    return True
+        except FileNotFoundError:
+            return True
+        time.sleep(0.1)
+    return False
+
+
 def check_stopped(ws, settings, p):
     path = run_file(ws, p)
     with h5py.File(path, "r") as f:
@@ -98,10 +112,11 @@ def check_stopped(ws, settings, p):
         pid = int(f.attrs["pid"])
     _, ck = checkpoint.latest(path)
     assert ck["scalars"]["steps"] == n and ck["run"]["outcome"] == "stopped"
-    with pytest.raises(ProcessLookupError):    # the run has ended, not left behind
-        os.kill(pid, 0)
+    assert gone(pid)                            # the run has ended, not left behind
     with open(os.path.join(study.point_dir(ws, p), "state.json")) as fh:
-        assert json.load(fh)["status"] == "stopped"
+        state = json.load(fh)
+    # the run's own code: 75 (an mpirun that got the SIGINT itself would report 1)
+    assert state["status"] == "stopped" and state["returncode"] == 75, state
     assert study.point_status(ws, p, settings) == "unfinished"
     return n
 
