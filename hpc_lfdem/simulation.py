@@ -409,7 +409,7 @@ class Simulation:
     CHECKPOINT_SCALARS = ("strain", "time", "shift", "shift_build", "build_strain", "steps",
                           "dt", "rebuilds", "limit_unconverged", "limit_inconsistent")
     CHECKPOINT_PARTICLES = ("pos", "pos_build", "radius", "vel", "disp_na")   # by gid
-    CHECKPOINT_PAIRS = ("xi", "state", "slip_last")                                       # by gid pair
+    CHECKPOINT_PAIRS = ("xi", "state", "slip_last")                      # by gid pair
 
     def checkpoint_state(self) -> dict:
         """This rank's part of the state at a step boundary: {'scalars': {name: float},

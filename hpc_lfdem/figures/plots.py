@@ -215,7 +215,8 @@ def finite_size(n, phi_c, err, fit, outdir) -> list[str]:
     ax = axes[0][0]
     nu = fit.get("nu", 4 / 3) if fit else 4 / 3
     u = np.asarray(n, float) ** (-1 / (2 * nu))
-    ax.errorbar(u, phi_c, yerr=_e(err), marker="o", ls="", capsize=1.5, label=r"$\chi_{\rm rig}$ peak")
+    ax.errorbar(u, phi_c, yerr=_e(err), marker="o", ls="", capsize=1.5,
+                label=r"$\chi_{\rm rig}$ peak")
     if fit and "phi_c_inf" in fit:
         uu = np.linspace(0, u.max() * 1.05, 50)
         ax.plot(uu, fit["phi_c_inf"] + fit["a"] * uu, "k-",

@@ -33,7 +33,7 @@ def pair_blocks(sim):
 def test_contact_only_scene_has_blocks_only_for_pairs_that_can_touch():
     sim = example("contact_only.toml")
     skin = sim.scene.run.skin
-    for k in range(3):
+    for _ in range(3):
         near = sim.gaps() < skin             # at the rebuild: the pairs that can touch
         assert 0 < near.sum() < len(sim.pi)  # the list also holds repelling pairs beyond
         assert np.array_equal(sim.matrix, np.flatnonzero(near))

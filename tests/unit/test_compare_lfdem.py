@@ -162,7 +162,8 @@ def test_pool_lfdem_means_and_both_errors(tmp_path):
     assert mo == pytest.approx(12.0) and ml == pytest.approx(11.5)
     assert ro == pytest.approx(2.0 / math.sqrt(3))            # s = 2
     assert rl == pytest.approx(0.5 / math.sqrt(3))
-    assert bo == pytest.approx(math.sqrt(3 * 0.09) / 3) and bl == pytest.approx(math.sqrt(3 * 0.16) / 3)
+    assert bo == pytest.approx(math.sqrt(3 * 0.09) / 3)
+    assert bl == pytest.approx(math.sqrt(3 * 0.16) / 3)
     assert d == pytest.approx(0.5 / math.hypot(ro, rl))        # both spreads exceed the blocks
     assert mod.main(paths + ["--out", str(tmp_path / "pooled.txt")]) == 0
     assert "eta" in (tmp_path / "pooled.txt").read_text()
