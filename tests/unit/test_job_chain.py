@@ -3,8 +3,8 @@ job, a fake `srun` runs the command, and the driver runs each queued job and sen
 (as SLURM's --signal=B:USR1@300 does) once the job has written a checkpoint of its own, so
 that every job does some work and none finishes the run alone, however fast the machine. The
 chain resubmits itself until the run is finished, and the run file then holds the
-uninterrupted time series. Also with `mpirun -n 2` as the launcher (SRUN=mpirun ...): mpirun forwards the shell's SIGUSR1 to both
-ranks and reports their code, 75, as srun does."""
+uninterrupted time series. Also with `mpirun -n 2` as the launcher (SRUN=mpirun ...):
+mpirun forwards the shell's SIGUSR1 to both ranks and reports their code, 75, as srun does."""
 from __future__ import annotations
 
 import os
