@@ -16,6 +16,8 @@ import h5py
 import numpy as np
 import pytest
 
+from hpc_lfdem.run_control import STOP_SIGNALS as STOP
+
 ROOT = os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
 ARGS = ["--quiet", "--set", "particles.N=100", "--set", "particles.phi=0.74",
         "--set", "run.strain=100", "--set", "run.snapshot_every=0.01",
@@ -107,13 +109,14 @@ def children(pid):
 
 
 def signal_in_setup(proc, out, sig, ranks=()):
-    """Send `sig` to proc once its ranks (proc itself, or `ranks()`) catch SIGTERM, i.e. as
-    soon as `run` has begun, while the set-up still runs (no run file yet)."""
+    """Send `sig` to proc once its ranks (proc itself, or `ranks()`) catch every stop signal,
+    i.e. as soon as `run` has begun, while the set-up still runs (no run file yet). (The
+    handlers go in one after another: waiting for SIGTERM's alone raced with SIGUSR1's.)"""
     deadline = time.time() + 120
     while time.time() < deadline:
         assert proc.poll() is None, proc.communicate()
         pids = ranks() if ranks else [proc.pid]
-        if pids and all(caught(p, signal.SIGTERM) for p in pids):
+        if pids and all(caught(p, s) for p in pids for s in STOP):
             break
         time.sleep(0.005)
     assert not os.path.exists(out), "the set-up was over before the signal"
