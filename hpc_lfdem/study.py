@@ -52,10 +52,12 @@ from dataclasses import asdict, dataclass
 
 import numpy as np
 
-# Cost model (README "Performance"): about 145 s per strain unit at N = 2000 on one core,
+# Cost model (README "Performance"): about 165 s per strain unit at N = 2000 on one quiet core
+# (LF-DEM model, σ = 100, steady state, bench_results/speed_vs_lfdem_N2000_steady.txt; σ = 10
+# takes about 1.7× the steps),
 # growing as N^1.13 (the per-step cost of N ≥ 1000; steps per strain taken as independent
 # of N and φ, which is the assumption). Used only for the estimates printed by init/status.
-SECONDS_PER_STRAIN_N2000 = 145.0
+SECONDS_PER_STRAIN_N2000 = 165.0
 COST_EXPONENT = 1.13
 
 STUDY_DEFAULTS = dict(name="study", base_scene="", transient=1.0, sample=2.0, ranks=1,

@@ -86,8 +86,8 @@ def test_study_file_errors(tmp_path):
 
 
 def test_core_hours_model():
-    # 145 s per strain unit at N = 2000: 10 points × 10 strain = 1450 s × 10 / 3600 h
+    # 165 s per strain unit at N = 2000: 10 points × 10 strain = 1650 s × 10 / 3600 h
     pts = [study.Point(2000, 0.78, 100.0, 1.0, s) for s in range(10)]
-    assert study.core_hours(pts, 10.0) == pytest.approx(10 * 1450 / 3600)
+    assert study.core_hours(pts, 10.0) == pytest.approx(10 * 1650 / 3600)
     assert study.core_hours([study.Point(4000, 0.78, 100.0, 1.0, 1)], 1.0) == \
-        pytest.approx(145 * 2 ** 1.13 / 3600)
+        pytest.approx(165 * 2 ** 1.13 / 3600)
