@@ -21,6 +21,7 @@ milliseconds per step (docs/format.md).
 """
 from __future__ import annotations
 
+import math
 import signal
 import sys
 import time
@@ -37,6 +38,7 @@ EXIT_OK, EXIT_INPUT, EXIT_FAILED, EXIT_WRITE, EXIT_STOPPED = 0, 2, 3, 74, 75
 STOP_SIGNALS = (signal.SIGTERM, signal.SIGINT, signal.SIGUSR1)
 STATUS_SECONDS = 10.0      # wall-clock seconds between status writes (heartbeat) to the run file
 JAM_RATE = 1e-6            # |γ̇| below JAM_RATE·flow.stress (γ̇0 units) at the end: 'jammed'
+LAND_TOL = 1e-8            # strain within this of an output strain is on it (LF-DEM's keepRunning)
 
 
 class StopSignals:
@@ -113,7 +115,25 @@ class NoWriter:
 
 def done(sim) -> bool:
     r = sim.scene.run
-    return abs(sim.strain) >= r.strain or (r.max_steps > 0 and sim.steps >= r.max_steps)
+    tol = LAND_TOL if r.land_every > 0 else 0.0
+    return abs(sim.strain) >= r.strain - tol or (r.max_steps > 0 and sim.steps >= r.max_steps)
+
+
+def landing_strain(sim, loop: Loop) -> float | None:
+    """With run.land_every > 0, the output strain the next step must not pass (LF-DEM's
+    TimeKeeper: the nearest of the next multiple of land_every, the next snapshot and the
+    end); else None."""
+    r = sim.scene.run
+    if r.land_every <= 0:
+        return None
+    s = abs(sim.strain)
+    grid = (math.floor((s + LAND_TOL) / r.land_every) + 1) * r.land_every
+    return min(t for t in (grid, loop.next_snap, r.strain) if t > s + LAND_TOL)
+
+
+def snapshot_due(sim, loop: Loop) -> bool:
+    tol = LAND_TOL if sim.scene.run.land_every > 0 else 0.0
+    return abs(sim.strain) >= loop.next_snap - tol
 
 
 def run(sim, writer, loop: Loop, stop: StopSignals, quiet: bool = False) -> str:
@@ -134,10 +154,10 @@ def run(sim, writer, loop: Loop, stop: StopSignals, quiet: bool = False) -> str:
     stopped = bool(flags[0])
     while not stopped and not done(sim):
         try:
-            if abs(sim.strain) >= loop.next_snap:     # positions and velocities of one instant
+            if snapshot_due(sim, loop):     # positions and velocities of one instant
                 writer.snapshot(sim.solve())
                 loop.next_snap += r.snapshot_every
-            sol = sim.step()
+            sol = sim.step(strain_end=landing_strain(sim, loop))
         except SolverError as exc:                # a guard too: stop with what is written
             judged = "failed", f"{exc}, at step {sim.steps} (strain {sim.strain:.6g})"
             break
@@ -185,7 +205,7 @@ def run(sim, writer, loop: Loop, stop: StopSignals, quiet: bool = False) -> str:
     elif (not stopped and abs(sim.strain) < r.strain and sim.scene.flow.mode == "stress"
             and abs(last_rate) < JAM_RATE * sim.scene.flow.stress):
         outcome = "jammed"
-    final = abs(sim.strain) >= loop.next_snap      # the regular snapshot of this instant
+    final = snapshot_due(sim, loop)      # the regular snapshot of this instant
     if final:
         loop.next_snap += r.snapshot_every
     reason = "" if final else ("stop" if stopped else outcome if judged else "end")

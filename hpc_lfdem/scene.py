@@ -86,6 +86,12 @@ SCHEMA: dict[str, dict[str, Key]] = {
                           "(springs and repulsion at the step's end, stick on reversal, dt "
                           "from sliding contacts only): docs/physics.md"),
         "snapshot_every": Key(float, 0.1, 0.0, None, lo_open=True, doc="strain between snapshots"),
+        "land_every": Key(float, 0.0, 0.0, None,
+                          doc="LF-DEM's output protocol (its time_interval_output_data): a step "
+                              "that would pass a multiple of this strain, or a snapshot strain, "
+                              "is shortened to end on it and followed by a step of length 0 "
+                              "(the next dt then takes the slip at the current velocities); "
+                              "0: every step full length. docs/validation.md"),
         "timeseries_every": Key(int, 1, 1, None, doc="steps between time-series rows"),
         "max_steps": Key(int, 0, 0, None, doc="stop after this many steps (0: no limit)"),
         "skin": Key(float, 0.15, 0.0, 2.0, lo_open=True, doc="neighbour-list skin, in a"),
@@ -304,6 +310,9 @@ def _check_consistency(scene: Scene) -> None:
         raise SceneError("contact.coulomb_limit = 'step' needs run.scheme = 'implicit' (with "
                          "the explicit scheme the applied tangential forces are the clipped "
                          "histories, always within the limit)")
+    if scene.run.land_every > 0 and scene.run.scheme != "explicit":
+        raise SceneError("run.land_every needs run.scheme = 'explicit' (LF-DEM's protocol; the "
+                         "implicit scheme chooses dt inside its solve)")
     lx, ly = scene.box_lengths()
     reach = interaction_range(scene) + scene.run.skin
     if min(lx, ly) < 2.0 * reach + 1e-9:

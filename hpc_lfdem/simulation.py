@@ -363,14 +363,30 @@ class Simulation:
         self.pos = pos0 + (v + aff) * dt
         self.pos_all = self._positions_all(self.pos)
 
-    def step(self, dt: float | None = None) -> Solution:
+    def step(self, dt: float | None = None, strain_end: float | None = None) -> Solution:
         """One time step; returns the solution that moved the system (what is recorded):
         Euler, the one at the step's start; midpoint, the one at its midpoint. `dt` (explicit
-        scheme only) replaces the time-step rule, as LF-DEM shortens a step to end on an
-        output strain; the differential tests use it to follow LF-DEM's steps. The scheme
-        (stepping.Explicit, Implicit) chooses dt and what the solves take; the integrator
-        (stepping.Euler, Midpoint) moves the system with them."""
+        scheme only) replaces the time-step rule; the differential tests use it to follow
+        LF-DEM's steps. The scheme (stepping.Explicit, Implicit) chooses dt and what the
+        solves take; the integrator (stepping.Euler, Midpoint) moves the system with them.
+
+        `strain_end` (explicit scheme; > |strain|): LF-DEM's output protocol
+        (System::adaptTimeStep(time_end, strain_end), then its last step of length 0): a step
+        that would take |strain| past it is shortened to end on it, and a step of length 0
+        follows, which solves at the new positions, re-tests the Coulomb limit there and
+        leaves the dt rule the slip at the current velocities. That step is not counted in
+        `steps` (LF-DEM's t_ file counts it)."""
+        if strain_end is not None and strain_end <= abs(self.strain):
+            raise ValueError(f"step: strain_end = {strain_end} is not beyond |strain| = "
+                             f"{abs(self.strain)}")
         dt, sol, memo = self.scheme.start(self, dt, self.integrator.fraction)
+        landing = False
+        if strain_end is not None:
+            rate = sol.shear_rate
+            outward = rate * self.strain > 0 or (self.strain == 0 and rate != 0)
+            room = strain_end - abs(self.strain)
+            if outward and abs(rate) * dt >= room:
+                dt, landing = room / abs(rate), True
         use = self.integrator.advance(self, self.scheme, sol, dt)
         self.disp_na += use.v[:self.n, :2] * dt
         self.vel = use.v[:self.n].copy()
@@ -380,6 +396,11 @@ class Simulation:
         self.scheme.finish(self, use, memo)
         self.steps += 1
         self._maybe_rebuild()
+        if landing:
+            if use is sol:    # Euler: on the output strain itself, not a rounding away from it
+                self.strain = math.copysign(strain_end, self.strain)
+            self.step(dt=0.0)
+            self.dt, self.steps = dt, self.steps - 1
         return use
 
     def _advance(self, pos0, pos_old_all, sol: Solution, dt: float, shift0: float) -> None:

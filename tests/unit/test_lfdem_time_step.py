@@ -81,3 +81,48 @@ def test_time_steps_follow_lfdems_rule(name, sigma, clean):
         before = after
     # the contact slip, not the particle speed, chose most of these steps
     assert sliding_set > clean // 2
+
+
+def _groups(log: np.ndarray) -> list[np.ndarray]:
+    """LF-DEM's calls of its rule, grouped by the strain at which they were made. A step
+    calls the rule twice at its start strain (before its solve, with the last solve's
+    numbers, and after it: this call sets dt); the step of length 0 that ends each output
+    interval calls it once, after its solve. So a group of 2 is an ordinary step, a group of
+    3 begins with the step of length 0 at an output strain."""
+    cut = np.flatnonzero(np.diff(log[:, 1]) != 0) + 1
+    return np.split(log, cut)
+
+
+def test_time_steps_land_on_outputs_as_lfdems():
+    """LF-DEM's output protocol (fixture dense_N250_dt_s10_out, outputs every 0.0005): the
+    step that would pass an output strain is shortened to end on it, a step of length 0
+    follows, and the next step's dt takes the slip at the current velocities. Our
+    Simulation.step(strain_end=...) (run.land_every) must give the same steps.
+
+    Round-off grows faster here than without outputs: a shortened step's dt is the strain
+    left to the output over γ̇, so a difference in the strain is divided by what is left
+    (down to ~1e-6). Measured: 1e-12 after the first output, 1e-9 at group 12, 1e-7 at 20,
+    1e-5 at 52, no pair leaving LF-DEM's range; the first 48 groups (7 outputs) are held to
+    1e-6. Without the step of length 0 the dt of the step after the first output is 2.8×
+    LF-DEM's; without the shortening the first step passes the output."""
+    with gzip.open(os.path.join(HERE, "dense_N250_dt_s10_out", "dt_log.txt.gz"), "rt") as f:
+        groups = _groups(np.loadtxt(f))
+    every, rtol, n = 0.0005, 1e-6, 48
+    sim = _start(10.0)
+    landed = True                       # LF-DEM's output at strain 0
+    outputs = 0
+    for k, g in enumerate(groups[:n]):
+        strain, dt, vmax, slip, rate = g[-1, 1:]
+        assert len(g) == (3 if landed else 2), (k, len(g))
+        if landed and k > 0:             # the slip the step of length 0 left the rule
+            assert sim.slip == pytest.approx(g[1, 4], rel=rtol), k
+        assert sim.strain == pytest.approx(strain, rel=rtol, abs=1e-15), k
+        target = (math.floor((strain + 1e-8) / every) + 1) * every
+        sol = sim.step(strain_end=target)
+        expect = min(dt, (target - strain) / abs(rate))
+        assert sim.dt == pytest.approx(expect, rel=rtol), k
+        assert sol.shear_rate == pytest.approx(rate, rel=rtol), k
+        assert float(np.max(np.hypot(*sol.v[:sim.n, :2].T))) == pytest.approx(vmax, rel=rtol)
+        landed = sim.strain == target
+        outputs += landed
+    assert outputs == 7

@@ -28,22 +28,26 @@ def read(path):
         return ts, snaps, dict(f.attrs)
 
 
-@pytest.fixture(scope="module")
-def runs(tmp_path_factory):
+# the same with LF-DEM's output protocol: its landings and steps of length 0 (every 2-4
+# steps here) are in the checkpoint's state too
+@pytest.fixture(scope="module", params=[[], ["--set", "run.land_every=0.0025"]],
+                ids=["plain", "land_every"])
+def runs(tmp_path_factory, request):
     d = tmp_path_factory.mktemp("resume")
     full, part = str(d / "full.h5"), str(d / "part.h5")
-    assert cli.main(["run", "-o", full, *BASE, "--set", f"run.max_steps={FULL}"]) == 0
-    assert cli.main(["run", "-o", part, *BASE, "--set", f"run.max_steps={HALF}"]) == 0
+    base = BASE + request.param
+    assert cli.main(["run", "-o", full, *base, "--set", f"run.max_steps={FULL}"]) == 0
+    assert cli.main(["run", "-o", part, *base, "--set", f"run.max_steps={HALF}"]) == 0
     from hpc_lfdem.io import checkpoint
     _, ck = checkpoint.latest(part)
     assert cli.main(["run", "--resume", part, *BASE[:1], "--set",
                      f"run.max_steps={FULL}"]) == 0
-    return full, part, ck, d
+    return full, part, ck, d, base
 
 
 def test_checkpoint_falls_between_rebuilds(runs):
     """The stop point is not a rebuild, so the restore must rebuild the old layout."""
-    _, _, ck, _ = runs
+    _, _, ck, _, _ = runs
     s = ck["scalars"]
     assert s["steps"] == HALF and s["rebuilds"] >= 3
     assert s["build_strain"] != s["strain"]
@@ -51,7 +55,7 @@ def test_checkpoint_falls_between_rebuilds(runs):
 
 
 def test_resumed_run_equals_uninterrupted_bit_for_bit(runs):
-    full, part, _, _ = runs
+    full, part, _, _, _ = runs
     ta, sa, aa = read(full)
     tb, sb, ab = read(part)
     assert set(ta) == set(tb)
@@ -72,14 +76,14 @@ def test_resumed_run_equals_uninterrupted_bit_for_bit(runs):
 
 
 def test_time_series_has_no_gap_and_no_duplicate(runs):
-    _, part, _, _ = runs
+    _, part, _, _, _ = runs
     ts, _, _ = read(part)
     assert np.all(np.diff(ts["time"]) > 0)
     assert np.allclose(np.cumsum(ts["dt"]), ts["time"], rtol=1e-12, atol=0)
 
 
 def test_resume_refuses_a_changed_scene_naming_the_key(runs, capsys):
-    _, part, _, _ = runs
+    _, part, _, _, _ = runs
     assert cli.main(["run", "--resume", part, "--quiet", "--set", "contact.mu=0.5",
                      "--set", "run.max_steps=100"]) == 2
     err = capsys.readouterr().err.strip().splitlines()
@@ -87,7 +91,7 @@ def test_resume_refuses_a_changed_scene_naming_the_key(runs, capsys):
 
 
 def test_finished_run_resumed_does_nothing(runs, capsys):
-    _, part, _, _ = runs
+    _, part, _, _, _ = runs
     before = read(part)[0]["strain"]
     assert cli.main(["run", "--resume", part, "--quiet"]) == 0
     assert "nothing to do" in capsys.readouterr().err
@@ -97,9 +101,9 @@ def test_finished_run_resumed_does_nothing(runs, capsys):
 def test_damaged_checkpoint_falls_back_to_previous(runs, tmp_path):
     """A torn .ckpt (e.g. a disk error) is skipped for .prev, and the run continues to the
     same end as the uninterrupted one."""
-    _, _, _, d = runs
+    _, _, _, d, base = runs
     p = str(tmp_path / "r.h5")
-    assert cli.main(["run", "-o", p, *BASE, "--set", f"run.max_steps={HALF}"]) == 0
+    assert cli.main(["run", "-o", p, *base, "--set", f"run.max_steps={HALF}"]) == 0
     from hpc_lfdem.io import checkpoint
     prev = checkpoint.read_file(p + ".ckpt.prev")
     with open(p + ".ckpt", "r+b") as fh:

@@ -1,0 +1,51 @@
+"""run.land_every, LF-DEM's output protocol in the run loop: every multiple of land_every and
+every snapshot strain is landed on (a time-series row at that strain exactly), snapshots sit
+on their strains, and the scene refuses the protocol with the implicit scheme. Step by step
+against LF-DEM: tests/unit/test_lfdem_time_step.py."""
+from __future__ import annotations
+
+import h5py
+import numpy as np
+import pytest
+
+from hpc_lfdem import cli, scene
+
+BASE = ["--quiet", "--set", "particles.N=100", "--set", "particles.phi=0.74",
+        "--set", "run.snapshot_every=0.003", "--set", "run.strain=0.02"]
+
+
+def _read(path):
+    with h5py.File(path, "r") as f:
+        strain = f["timeseries/strain"][()]
+        snaps = sorted(float(g.attrs["strain"]) for g in f["snapshots"].values())
+        return strain, np.array(snaps)
+
+
+def test_rows_and_snapshots_land_on_their_strains(tmp_path):
+    p = str(tmp_path / "r.h5")
+    assert cli.main(["run", "-o", p, *BASE, "--set", "run.land_every=0.002"]) == 0
+    strain, snaps = _read(p)
+    want = np.union1d(np.arange(1, 11) * 0.002, np.arange(1, 7) * 0.003)
+    for s in want:        # each one the end of a step (Euler: set exactly, not rounded)
+        assert np.min(np.abs(strain - s)) < 1e-15, s
+    assert np.all(np.diff(strain) > 0) and strain[-1] == pytest.approx(0.02, abs=1e-15)
+    assert np.max(np.abs(snaps - np.round(snaps / 0.003) * 0.003)[:-1]) < 1e-15
+    # and without the protocol a step ends on no multiple (the snapshots come after)
+    q = str(tmp_path / "q.h5")
+    assert cli.main(["run", "-o", q, *BASE]) == 0
+    plain, _ = _read(q)
+    assert min(np.min(np.abs(plain - s)) for s in want) > 1e-9
+
+
+def test_midpoint_lands_within_the_tolerance(tmp_path):
+    p = str(tmp_path / "m.h5")
+    assert cli.main(["run", "-o", p, *BASE, "--set", "run.land_every=0.002",
+                     "--set", "run.integrator=midpoint"]) == 0
+    strain, _ = _read(p)
+    for s in np.arange(1, 11) * 0.002:     # the corrector's γ̇ moves the end a little
+        assert np.min(np.abs(strain - s)) < 1e-6, s
+
+
+def test_implicit_scheme_refuses_land_every():
+    with pytest.raises(scene.SceneError, match="run.land_every needs run.scheme"):
+        scene.load(None, ["run.land_every=0.002", "run.scheme=implicit"])
