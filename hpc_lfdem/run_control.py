@@ -33,12 +33,12 @@ from mpi4py import MPI
 from hpc_lfdem import guards
 from hpc_lfdem.io import checkpoint
 from hpc_lfdem.linalg import SolverError
+from hpc_lfdem.simulation import LAND_TOL
 
 EXIT_OK, EXIT_INPUT, EXIT_FAILED, EXIT_WRITE, EXIT_STOPPED = 0, 2, 3, 74, 75
 STOP_SIGNALS = (signal.SIGTERM, signal.SIGINT, signal.SIGUSR1)
 STATUS_SECONDS = 10.0      # wall-clock seconds between status writes (heartbeat) to the run file
 JAM_RATE = 1e-6            # |γ̇| below JAM_RATE·flow.stress (γ̇0 units) at the end: 'jammed'
-LAND_TOL = 1e-8            # strain within this of an output strain is on it (LF-DEM's keepRunning)
 
 
 class StopSignals:
@@ -121,14 +121,14 @@ def done(sim) -> bool:
 
 def landing_strain(sim, loop: Loop) -> float | None:
     """With run.land_every > 0, the output strain the next step must not pass (LF-DEM's
-    TimeKeeper: the nearest of the next multiple of land_every, the next snapshot and the
-    end); else None."""
+    TimeKeeper: the nearer of the next multiple of land_every and the next snapshot; not the
+    end, so that a run extended past it takes the same steps); else None."""
     r = sim.scene.run
     if r.land_every <= 0:
         return None
     s = abs(sim.strain)
     grid = (math.floor((s + LAND_TOL) / r.land_every) + 1) * r.land_every
-    return min(t for t in (grid, loop.next_snap, r.strain) if t > s + LAND_TOL)
+    return min(t for t in (grid, loop.next_snap) if t > s + LAND_TOL)
 
 
 def snapshot_due(sim, loop: Loop) -> bool:

@@ -24,6 +24,8 @@ from hpc_lfdem.parallel.reduce import allmax, allsum
 from hpc_lfdem.params import pair_params
 from hpc_lfdem.scene import Scene, interaction_range
 
+LAND_TOL = 1e-8     # a strain within this of an output strain is on it (LF-DEM's keepRunning)
+
 SIX_PI = 6.0 * math.pi   # stress unit: η0γ̇0 = F0/(6πa²) with 6πη0 = 1 internally
 
 
@@ -379,14 +381,18 @@ class Simulation:
         if strain_end is not None and strain_end <= abs(self.strain):
             raise ValueError(f"step: strain_end = {strain_end} is not beyond |strain| = "
                              f"{abs(self.strain)}")
+        if strain_end is not None and self.params.implicit:
+            raise ValueError("step(strain_end=...) needs run.scheme = 'explicit'")
         dt, sol, memo = self.scheme.start(self, dt, self.integrator.fraction)
         landing = False
         if strain_end is not None:
+            # as LF-DEM: shortened whatever the sign of γ̇, and a step ending within LAND_TOL
+            # of the output is one that lands (its keepRunning would end the interval there)
             rate = sol.shear_rate
-            outward = rate * self.strain > 0 or (self.strain == 0 and rate != 0)
             room = strain_end - abs(self.strain)
-            if outward and abs(rate) * dt >= room:
-                dt, landing = room / abs(rate), True
+            if abs(rate) * dt >= room - LAND_TOL:
+                dt = room / abs(rate)
+                landing = rate * self.strain > 0 or (self.strain == 0 and rate != 0)
         use = self.integrator.advance(self, self.scheme, sol, dt)
         self.disp_na += use.v[:self.n, :2] * dt
         self.vel = use.v[:self.n].copy()
@@ -397,8 +403,10 @@ class Simulation:
         self.steps += 1
         self._maybe_rebuild()
         if landing:
-            if use is sol:    # Euler: on the output strain itself, not a rounding away from it
-                self.strain = math.copysign(strain_end, self.strain)
+            # on the output strain itself, not a rounding away from it. Midpoint: the strain
+            # then differs from Σ γ̇ dt by the corrector's change of γ̇ within the step (O(dt²);
+            # LF-DEM's predictor-corrector moves the strain and the box with the predictor's)
+            self.strain = math.copysign(strain_end, self.strain)
             self.step(dt=0.0)
             self.dt, self.steps = dt, self.steps - 1
         return use
