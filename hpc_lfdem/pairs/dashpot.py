@@ -11,8 +11,7 @@ from __future__ import annotations
 
 from numba import njit
 
-from hpc_lfdem.pairs.lubrication import (XA, YA, YB0, YB1, YC00, YC01, YC11, g1_xa,
-                                         g2_ya, g2_yb, g2_yc, g4_yc)
+from hpc_lfdem.pairs.lubrication import XA, YA, YB0, YB1, g1_xa, tangential_resistance
 
 
 @njit(cache=True)
@@ -25,13 +24,7 @@ def coefficients(a0, a1, normal, tangential, c):
     c[:] = 0.0
     c[XA] = a0 * g1_xa(lam) * normal
     if tangential > 0.0:
-        ro = a0 + a1
-        c[YA] = a0 * g2_ya(lam) * tangential
-        c[YB0] = (2.0 / 3.0) * a0 * a0 * g2_yb(lam) * tangential
-        c[YB1] = (2.0 / 3.0) * a1 * a1 * g2_yb(inv) * tangential
-        c[YC00] = (4.0 / 3.0) * a0**3 * g2_yc(lam) * tangential
-        c[YC01] = ro**3 / 6.0 * g4_yc(lam) * tangential
-        c[YC11] = (4.0 / 3.0) * a1**3 * g2_yc(inv) * tangential
+        tangential_resistance(a0, a1, lam, inv, tangential, c)
 
 
 @njit(cache=True)

@@ -100,6 +100,20 @@ def regularised_gap(a0, a1, h, delta):
 
 
 @njit(cache=True)
+def tangential_resistance(a0, a1, lam, inv, factor, c):
+    """The tangential resistance slots YA, YB0, YB1, YC00, YC01, YC11 of c: Jeffrey & Onishi's
+    Y^A, Y^B and Y^C functions times `factor` (λ = a1/a0 = lam, 1/λ = inv). Lubrication takes
+    factor = log(1/ξe), the contact dashpot log(1/δ)."""
+    ro = a0 + a1
+    c[YA] = a0 * g2_ya(lam) * factor
+    c[YB0] = (2.0 / 3.0) * a0 * a0 * g2_yb(lam) * factor
+    c[YB1] = (2.0 / 3.0) * a1 * a1 * g2_yb(inv) * factor
+    c[YC00] = (4.0 / 3.0) * a0**3 * g2_yc(lam) * factor
+    c[YC01] = ro**3 / 6.0 * g4_yc(lam) * factor
+    c[YC11] = (4.0 / 3.0) * a1**3 * g2_yc(inv) * factor
+
+
+@njit(cache=True)
 def coefficients(a0, a1, h, tangential, delta, c):
     """Dimensional resistance functions of the pair into c (N_SLOTS,), by slot:
     XA X^A (X00 = X11 = −X01 = −X10), YA Y^A (same pattern), YB0 = Y^B_00 = −Y^B_01,
@@ -117,13 +131,7 @@ def coefficients(a0, a1, h, tangential, delta, c):
                             + a1**3 * g1_xm(inv)) * q
     if tangential:
         lg = math.log(q)
-        ro = a0 + a1
-        c[YA] = a0 * g2_ya(lam) * lg
-        c[YB0] = (2.0 / 3.0) * a0 * a0 * g2_yb(lam) * lg
-        c[YB1] = (2.0 / 3.0) * a1 * a1 * g2_yb(inv) * lg
-        c[YC00] = (4.0 / 3.0) * a0**3 * g2_yc(lam) * lg
-        c[YC01] = ro**3 / 6.0 * g4_yc(lam) * lg
-        c[YC11] = (4.0 / 3.0) * a1**3 * g2_yc(inv) * lg
+        tangential_resistance(a0, a1, lam, inv, lg, c)
         c[YG] = (2.0 / 3.0) * (a0 * a0 * g2_yg(lam) + a1 * a1 * g2_yg(inv)) * lg
         c[YH0] = (4.0 / 3.0) * (a0**3 * g2_yh(lam) + a1**3 * g5_yh(inv)) * lg
         c[YH1] = (4.0 / 3.0) * (a0**3 * g5_yh(lam) + a1**3 * g2_yh(inv)) * lg
