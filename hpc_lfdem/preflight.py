@@ -80,19 +80,24 @@ def check_ranks(scene, size: int) -> None:
                          "box.aspect)")
 
 
-def check_configuration(where: str, pos: np.ndarray, rad: np.ndarray, lx: float, ly: float,
-                        shift: float = 0.0) -> None:
-    """Finite positions, positive finite radii, no coincident particles, no overlap beyond
-    MAX_OVERLAP of the smaller radius, in the Lees–Edwards box with shear shift `shift`."""
+def check_particles(where: str, pos: np.ndarray, rad: np.ndarray) -> None:
+    """Finite positions (N, 2) and finite radii > 0 (N,); the message names `where` and the
+    first particle that is not."""
     bad = np.flatnonzero(~np.all(np.isfinite(pos), axis=1))
     if len(bad):
         raise InputError(f"{where}: position of particle {bad[0]} is {pos[bad[0]].tolist()} "
-                         f"({len(bad)} particles with NaN or infinite positions); positions "
-                         "must be finite")
+                         f"({len(bad)} not finite); positions must be finite")
     bad = np.flatnonzero(~(np.isfinite(rad) & (rad > 0)))
     if len(bad):
         raise InputError(f"{where}: radius of particle {bad[0]} is {rad[bad[0]]!r} "
                          f"({len(bad)} such); radii must be finite and > 0")
+
+
+def check_configuration(where: str, pos: np.ndarray, rad: np.ndarray, lx: float, ly: float,
+                        shift: float = 0.0) -> None:
+    """Finite positions, positive finite radii, no coincident particles, no overlap beyond
+    MAX_OVERLAP of the smaller radius, in the Lees–Edwards box with shear shift `shift`."""
+    check_particles(where, pos, rad)
     i, j, dist = overlapping_pairs(pos, rad, lx, ly, shift)
     if len(i) == 0:
         return

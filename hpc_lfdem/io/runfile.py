@@ -20,6 +20,7 @@ from mpi4py import MPI
 import hpc_lfdem
 from hpc_lfdem.io import checkpoint, journal
 from hpc_lfdem.parallel.reduce import allmax, allsum, gather_sorted
+from hpc_lfdem.preflight import check_particles
 
 TIMESERIES = ("strain", "time", "dt", "shear_rate", "viscosity", "stress_total",
               "stress_contact", "stress_repulsive", "stress_hydro", "N1", "N2", "pressure",
@@ -67,15 +68,7 @@ def read_initial(path: str, n: int, phi: float, lx: float,
     if pos.shape != (n, 2) or rad.shape != (n,):
         raise ValueError(f"particles.init_file = {path!r}: holds {len(rad)} particles, "
                          f"particles.N = {n}")
-    bad = np.flatnonzero(~np.all(np.isfinite(pos), axis=1))
-    if len(bad):
-        raise ValueError(f"particles.init_file = {path!r}: position of particle {bad[0]} is "
-                         f"{pos[bad[0]].tolist()} ({len(bad)} not finite); positions must be "
-                         "finite")
-    bad = np.flatnonzero(~(np.isfinite(rad) & (rad > 0)))
-    if len(bad):
-        raise ValueError(f"particles.init_file = {path!r}: radius of particle {bad[0]} is "
-                         f"{rad[bad[0]]!r} ({len(bad)} such); radii must be finite and > 0")
+    check_particles(f"particles.init_file = {path!r}", pos, rad)
     if box is not None and not np.allclose(box, (lx, ly), rtol=1e-9):
         raise ValueError(f"particles.init_file = {path!r}: its box {box[0]:.6g} x {box[1]:.6g} "
                          f"differs from the scene's {lx:.6g} x {ly:.6g} (particles.phi, "
