@@ -23,6 +23,7 @@ import sys
 import numpy as np
 
 from hpc_lfdem import scene as scene_mod
+from hpc_lfdem.io import lfdem
 from hpc_lfdem.packing import random_packing
 
 SCENE = """[particles]
@@ -42,19 +43,7 @@ disp_max = 2e-3
 integrator = "euler"
 scheme = "explicit"
 snapshot_every = 0.05
-[lubrication]
-model = "tangential"
-delta = 1e-3
-cutoff = 0.5
-[contact]
-kn = 1e4
-kt = 5e3
-mu = {mu!r}
-relaxation_time = 1e-3
-[repulsion]
-F0 = 1.0
-length = 0.05
-"""
+"""   # then LF-DEM's model: lfdem.model_tables(mu)
 
 PARAMS = """/* LF-DEM 00fa7cc parameters matching scene.toml (scripts/lfdem_inputs.py) */
 lubrication_model = tangential;
@@ -105,8 +94,8 @@ def main(argv=None) -> int:
     if not 0.3 <= a.phi <= 0.9:
         ap.error(f"--phi = {a.phi}: allowed 0.3-0.9")
     base = scene_mod.load(SCENE.format(N=a.N, phi=a.phi, share=0.5, stress=a.stress,
-                                       strain=a.strain, mu=a.mu).replace(
-                                           'init_file = "conf.npz"\n', ""))
+                                       strain=a.strain).replace('init_file = "conf.npz"\n', "")
+                          + lfdem.model_tables(a.mu))
     p = base.particles
     lx, ly = base.box_lengths()
     pos, rad = random_packing(a.N, p.radius_ratio, p.small_area_fraction, lx, ly, a.seed,
@@ -125,8 +114,8 @@ def main(argv=None) -> int:
         for (x, y), r in zip(pos, rad):
             f.write(f"{x!r} 0 {y!r} {r!r}\n")
     np.savez(os.path.join(a.dir, "conf.npz"), position=pos, radius=rad)
-    text = SCENE.format(N=a.N, phi=phi, share=share, stress=a.stress, strain=a.strain,
-                        mu=a.mu)
+    text = (SCENE.format(N=a.N, phi=phi, share=share, stress=a.stress, strain=a.strain)
+            + lfdem.model_tables(a.mu))
     sc = scene_mod.load(text)
     lx2, ly2 = sc.box_lengths()
     assert abs(lx2 / lx - 1) < 1e-14 and abs(ly2 / ly - 1) < 1e-14, (lx, lx2, ly, ly2)

@@ -1,6 +1,7 @@
 """Readers of LF-DEM's files (ryseto/LF_DEM, the layout of commit 00fa7cc and close versions),
 for side-by-side runs and the differential tests: its configuration files, and its par_, int_
-and data_ outputs (plain or gzipped).
+and data_ outputs (plain or gzipped); and the scene tables of the LF-DEM model those runs and
+tests use.
 
 LF-DEM's monolayer lies in its x–z plane (x flow, z gradient, y = 0 the vorticity axis); ours
 in x–y. Positions and velocities map (x, z) → (x, y), and angular velocities ω_z = −ω_y(LF-DEM)
@@ -35,6 +36,27 @@ class Output:
                 data = self.frames[frame]["data"]
                 return data[:, sl] if sl.stop - sl.start > 1 else data[:, sl.start]
         raise KeyError(f"no column starting with {prefix!r}; columns: {list(self.columns)}")
+
+
+def model_tables(mu: float) -> str:
+    """The [lubrication], [contact] and [repulsion] tables of a scene in LF-DEM's model as
+    the fixtures (tests/fixtures/lfdem/*/params.txt) and scripts/lfdem_inputs.py set it:
+    tangential lubrication, δ = 1e-3, cutoff 0.5, kn = 1e4, kt = kn/2, normal dashpot
+    τ = 1e-3, Coulomb μ_s = μ_d = mu, repulsion F0 = 1, λ = 0.05 (TOML text; the scene adds
+    run.disp_max = 2e-3 for LF-DEM's disp_max)."""
+    return f"""[lubrication]
+model = "tangential"
+delta = 1e-3
+cutoff = 0.5
+[contact]
+kn = 1e4
+kt = 5e3
+mu = {mu!r}
+relaxation_time = 1e-3
+[repulsion]
+F0 = 1.0
+length = 0.05
+"""
 
 
 def _open(path: str):

@@ -37,19 +37,7 @@ mode = "stress"
 stress = 100.0
 [run]
 disp_max = 2e-3
-[lubrication]
-model = "tangential"
-delta = 1e-3
-cutoff = 0.5
-[contact]
-kn = 1e4
-kt = 5e3
-mu = 1.0
-relaxation_time = 1e-3
-[repulsion]
-F0 = 1.0
-length = 0.05
-"""   # the parameters of tests/fixtures/lfdem/*/params.txt in our scene's keys
+""" + lfdem.model_tables(mu=1.0)   # the parameters of tests/fixtures/lfdem/*/params.txt
 
 
 class Fixture:
