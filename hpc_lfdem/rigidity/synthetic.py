@@ -25,6 +25,21 @@ def triangular_lattice(nx: int, ny: int) -> tuple[np.ndarray, np.ndarray, np.nda
     return pos, pairs[:, 0], pairs[:, 1], float(nx), float(ny * h)
 
 
+def thinned_lattice(nx: int, ny: int, snapshots: int, keep: float, states, p,
+                    seed: int) -> tuple[list[dict], float, float]:
+    """Snapshots of a triangular_lattice (nx, ny) for write_run_file, each with every bond
+    kept with probability `keep` and contact states drawn from `states` with probabilities
+    `p` (one default_rng(seed) for all, in that order). Returns (snapshots, Lx, Ly)."""
+    pos, i, j, lx, ly = triangular_lattice(nx, ny)
+    rng = np.random.default_rng(seed)
+    out = []
+    for _ in range(snapshots):
+        k = rng.random(i.size) < keep
+        out.append(dict(position=pos, contact_i=i[k], contact_j=j[k],
+                        contact_state=rng.choice(states, k.sum(), p=p)))
+    return out, lx, ly
+
+
 def write_run_file(path: str, snapshots: list[dict], Lx: float, Ly: float) -> None:
     """Run file in the docs/format.md layout; each snapshot dict has position (N, 2),
     contact_i, contact_j (M,), contact_state (M,) int8 and optional strain, shear_shift."""

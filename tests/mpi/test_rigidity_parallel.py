@@ -6,7 +6,7 @@ import h5py
 import numpy as np
 
 from hpc_lfdem.rigidity import cli, parallel, rigid_clusters
-from hpc_lfdem.rigidity.synthetic import packing_network, triangular_lattice, write_run_file
+from hpc_lfdem.rigidity.synthetic import packing_network, thinned_lattice, write_run_file
 
 
 def networks():
@@ -34,15 +34,8 @@ def test_two_ranks_same_as_one(comm):
 def test_cli_under_mpi(comm, tmp_path_factory):
     path = None
     if comm.rank == 0:
-        pos, i, j, Lx, Ly = triangular_lattice(8, 8)
-        rng = np.random.default_rng(3)
-        snaps = []
-        for _ in range(5):
-            keep = rng.random(i.size) < 0.7
-            snaps.append(dict(position=pos, contact_i=i[keep], contact_j=j[keep],
-                              contact_state=rng.choice([2, 3], keep.sum(), p=[0.7, 0.3])))
         path = str(tmp_path_factory.mktemp("mpi") / "run.h5")
-        write_run_file(path, snaps, Lx, Ly)
+        write_run_file(path, *thinned_lattice(8, 8, 5, 0.7, [2, 3], [0.7, 0.3], seed=3))
     path = comm.bcast(path, root=0)
     ap = argparse.ArgumentParser()
     cli.add_parser(ap.add_subparsers())

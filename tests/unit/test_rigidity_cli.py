@@ -7,7 +7,7 @@ import pytest
 
 from hpc_lfdem.rigidity import cli, rigid_clusters
 from hpc_lfdem.rigidity.clusters import bonds_from_state
-from hpc_lfdem.rigidity.synthetic import triangular_lattice, write_run_file
+from hpc_lfdem.rigidity.synthetic import thinned_lattice, triangular_lattice, write_run_file
 
 
 def parse(argv):
@@ -18,11 +18,8 @@ def parse(argv):
 
 def snapshots():
     pos, i, j, Lx, Ly = triangular_lattice(6, 6)
-    rng = np.random.default_rng(7)
     full = dict(position=pos, contact_i=i, contact_j=j, contact_state=np.full(i.size, 2))
-    keep = rng.random(i.size) < 0.6
-    thin = dict(position=pos, contact_i=i[keep], contact_j=j[keep],
-                contact_state=rng.choice([1, 2, 3], keep.sum(), p=[0.1, 0.6, 0.3]))
+    (thin,), _, _ = thinned_lattice(6, 6, 1, 0.6, [1, 2, 3], [0.1, 0.6, 0.3], seed=7)
     empty = dict(position=pos, contact_i=i[:0], contact_j=j[:0], contact_state=i[:0])
     return [full, thin, empty], Lx, Ly
 

@@ -23,7 +23,7 @@ import numpy as np
 import pytest
 
 from hpc_lfdem.io import journal
-from hpc_lfdem.rigidity.synthetic import triangular_lattice, write_run_file
+from hpc_lfdem.rigidity.synthetic import thinned_lattice, write_run_file
 
 ROOT = os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
 
@@ -37,14 +37,7 @@ def env():
 
 def make_run_file(path):
     """120 snapshots of a thinned 900-particle lattice, and an earlier /rigidity to replace."""
-    pos, i, j, lx, ly = triangular_lattice(30, 30)
-    rng = np.random.default_rng(1)
-    snaps = []
-    for _ in range(120):
-        keep = rng.random(i.size) < 0.75
-        snaps.append(dict(position=pos, contact_i=i[keep], contact_j=j[keep],
-                          contact_state=rng.choice([1, 2, 3], keep.sum(), p=[0.1, 0.6, 0.3])))
-    write_run_file(path, snaps, lx, ly)
+    write_run_file(path, *thinned_lattice(30, 30, 120, 0.75, [1, 2, 3], [0.1, 0.6, 0.3], seed=1))
     with h5py.File(path, "a") as f:
         f.create_group("rigidity").attrs["old"] = 1
 
