@@ -19,9 +19,13 @@ from hpc_lfdem.simulation import Simulation
 SCENES = Path(__file__).resolve().parents[2] / "scenes"
 
 
-def example(name, n=200, extra=()):
-    return Simulation(scene.load((SCENES / name).read_text(), [f"particles.N={n}", *extra]),
-                      MPI.COMM_SELF)
+def example(name, n=200, extra=(), steps=0):
+    """The example scene `name` with N = n on one rank, after `steps` steps."""
+    sim = Simulation(scene.load((SCENES / name).read_text(), [f"particles.N={n}", *extra]),
+                     MPI.COMM_SELF)
+    for _ in range(steps):
+        sim.step()
+    return sim
 
 
 def pair_blocks(sim):
@@ -70,9 +74,7 @@ class EveryPair(Simulation):
 def test_leaving_out_zero_blocks_changes_the_solve_by_round_off():
     """The same contact-only state solved with the matrix of every listed pair and with
     blocks for the pairs that can touch only."""
-    lean = example("contact_only.toml", n=300)
-    for _ in range(10):
-        lean.step()
+    lean = example("contact_only.toml", n=300, steps=10)
     full = EveryPair(lean.scene, MPI.COMM_SELF, restore=_state(lean))
     assert full.solver.pattern.n_blocks > lean.solver.pattern.n_blocks
     a, b = lean.solve(), full.solve()
@@ -97,6 +99,15 @@ def _state(sim):
 
 def _by_gid(sim, v):
     return v[:sim.n][np.argsort(sim.gid)]
+
+
+def _continues_alike(sim, again, steps):
+    """`again` (restored from sim's state) and sim take `steps` steps to the same positions,
+    bit for bit."""
+    for _ in range(steps):
+        sim.step()
+        again.step()
+    assert np.array_equal(_by_gid(sim, sim.pos), _by_gid(again, again.pos))
 
 
 def test_a_contact_without_a_block_is_an_error():
@@ -130,30 +141,20 @@ def test_frictionless_scene_keeps_no_tangential_history(tmp_path):
     checkpoint.write(path, sim, {}, fsync=False)
     st = checkpoint.read_file(checkpoint.paths(path)[0])
     assert st["pairs"]["xi"].shape == (len(sim.pi), 0)
-    again = Simulation(sim.scene, MPI.COMM_SELF, restore=st)
-    for _ in range(5):
-        sim.step()
-        again.step()
-    assert np.array_equal(_by_gid(sim, sim.pos), _by_gid(again, again.pos))
+    _continues_alike(sim, Simulation(sim.scene, MPI.COMM_SELF, restore=st), 5)
 
 
 def test_frictionless_scene_restores_an_older_checkpoint_with_zero_histories():
-    sim = example("frictionless.toml", n=150)
-    for _ in range(5):
-        sim.step()
+    sim = example("frictionless.toml", n=150, steps=5)
     st = _state(sim)
     st["pairs"]["xi"] = np.zeros((len(st["pair_key"]), 2))    # as written before
     again = Simulation(sim.scene, MPI.COMM_SELF, restore=st)
     assert again.xi.shape[1] == 0
-    sim.step()
-    again.step()
-    assert np.array_equal(_by_gid(sim, sim.pos), _by_gid(again, again.pos))
+    _continues_alike(sim, again, 1)
 
 
 def test_friction_keeps_its_history():
-    sim = example("paper_N500.toml", n=150)
-    for _ in range(5):
-        sim.step()
+    sim = example("paper_N500.toml", n=150, steps=5)
     assert sim.xi.shape == (len(sim.pi), 2) and np.any(sim.xi[sim.state >= 2])
 
 
