@@ -17,6 +17,7 @@ import numpy as np
 import pytest
 
 from hpc_lfdem.run_control import STOP_SIGNALS as STOP
+from launch import child_env
 
 ROOT = os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
 ARGS = ["--quiet", "--set", "particles.N=100", "--set", "particles.phi=0.74",
@@ -24,19 +25,10 @@ ARGS = ["--quiet", "--set", "particles.N=100", "--set", "particles.phi=0.74",
         "--set", "run.checkpoint_strain=0.002"]
 
 
-def env():
-    e = {k: v for k, v in os.environ.items()
-         if not k.startswith(("OMPI_", "PMIX_", "PRTE_", "OPAL_", "HYDRA_", "PMI_"))}
-    e["OMPI_MCA_rmaps_base_oversubscribe"] = "1"
-    if os.getuid() == 0:
-        e["OMPI_ALLOW_RUN_AS_ROOT"] = e["OMPI_ALLOW_RUN_AS_ROOT_CONFIRM"] = "1"
-    return e
-
-
 def start(out, launcher=(), extra=()):
     cmd = [*launcher, sys.executable, "-m", "mpi4py", "-m", "hpc_lfdem.cli", "run", "-o",
            str(out), *ARGS, *extra]
-    return subprocess.Popen(cmd, cwd=ROOT, env=env(), stdout=subprocess.PIPE,
+    return subprocess.Popen(cmd, cwd=ROOT, env=child_env(), stdout=subprocess.PIPE,
                             stderr=subprocess.PIPE, text=True)
 
 
@@ -142,7 +134,7 @@ def test_sigint_during_setup_stops_before_the_first_step_and_resumes(tmp_path):
     steps = ["--set", "run.max_steps=30"]
     signal_in_setup(start(out, extra=steps), out, signal.SIGINT)
     res = subprocess.run([sys.executable, "-m", "hpc_lfdem.cli", "run", "--resume", str(out),
-                          "--quiet"], cwd=ROOT, env=env(), capture_output=True, text=True,
+                          "--quiet"], cwd=ROOT, env=child_env(), capture_output=True, text=True,
                          timeout=300)
     assert res.returncode == 0, res.stderr
     p = start(ref, extra=steps)

@@ -23,6 +23,7 @@ import pytest
 
 from hpc_lfdem import cli, study
 from hpc_lfdem.io import checkpoint
+from launch import child_env
 
 ROOT = os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
 STUDY = """[study]
@@ -42,12 +43,8 @@ seed = [1]
 
 
 def env():
-    e = {k: v for k, v in os.environ.items()
-         if not k.startswith(("OMPI_", "PMIX_", "PRTE_", "OPAL_", "HYDRA_", "PMI_"))}
+    e = child_env()
     e["PYTHONPATH"] = ROOT + os.pathsep + e.get("PYTHONPATH", "")
-    e["OMPI_MCA_rmaps_base_oversubscribe"] = "1"
-    if os.getuid() == 0:
-        e["OMPI_ALLOW_RUN_AS_ROOT"] = e["OMPI_ALLOW_RUN_AS_ROOT_CONFIRM"] = "1"
     return e
 
 

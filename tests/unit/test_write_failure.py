@@ -13,6 +13,8 @@ import uuid
 import h5py
 import pytest
 
+from launch import child_env
+
 ROOT = os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
 ARGS = ["--quiet", "--set", "particles.N=100", "--set", "particles.phi=0.74",
         "--set", "run.max_steps=300", "--set", "run.snapshot_every=0.003"]
@@ -46,15 +48,6 @@ cli.entry()
 """
 
 
-def env():
-    e = {k: v for k, v in os.environ.items()
-         if not k.startswith(("OMPI_", "PMIX_", "PRTE_", "OPAL_", "HYDRA_", "PMI_"))}
-    e["OMPI_MCA_rmaps_base_oversubscribe"] = "1"
-    if os.getuid() == 0:
-        e["OMPI_ALLOW_RUN_AS_ROOT"] = e["OMPI_ALLOW_RUN_AS_ROOT_CONFIRM"] = "1"
-    return e
-
-
 def check_readable(out, min_rows=1):
     with h5py.File(out, "r") as f:
         n = f["timeseries/strain"].shape[0]
@@ -71,7 +64,7 @@ def check_readable(out, min_rows=1):
 def test_injected_enospc_stops_with_74_and_keeps_the_file(tmp_path, mode):
     out = tmp_path / "run.h5"
     p = subprocess.run([sys.executable, "-c", INJECT, mode, "3", "run", "-o", str(out), *ARGS],
-                       cwd=ROOT, env=env(), capture_output=True, text=True, timeout=180)
+                       cwd=ROOT, env=child_env(), capture_output=True, text=True, timeout=180)
     assert p.returncode == 74, p.stderr
     lines = [ln for ln in p.stderr.splitlines() if ln.strip()]
     assert len(lines) == 1 and "Traceback" not in p.stderr
@@ -84,7 +77,7 @@ def test_injected_enospc_stops_with_74_and_keeps_the_file(tmp_path, mode):
 def test_injected_enospc_two_ranks_every_rank_exits(tmp_path):
     out = tmp_path / "run.h5"
     p = subprocess.run(["mpirun", "-n", "2", "--oversubscribe", sys.executable, "-c", INJECT,
-                        "session", "3", "run", "-o", str(out), *ARGS], cwd=ROOT, env=env(),
+                        "session", "3", "run", "-o", str(out), *ARGS], cwd=ROOT, env=child_env(),
                        capture_output=True, text=True, timeout=240)
     assert p.returncode == 74, p.stderr
     assert "ENOSPC" in p.stderr and "MPI_ABORT" not in p.stderr
@@ -111,7 +104,7 @@ def test_real_full_tmpfs(tmp_path):
                             "--set", "run.snapshot_every=0.0005",
                             "--set", "run.checkpoint_strain=0.01",
                             "--set", "run.max_steps=5000"],
-                           cwd=ROOT, env=env(), capture_output=True, text=True, timeout=600)
+                           cwd=ROOT, env=child_env(), capture_output=True, text=True, timeout=600)
         assert p.returncode == 74, p.stderr[-2000:]
         assert "ENOSPC" in p.stderr and "Traceback" not in p.stderr
         assert "Segmentation" not in p.stderr
