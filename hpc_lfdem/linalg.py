@@ -3,7 +3,7 @@ per particle), rows owned by the rank that owns the particle, filled from block-
 (off-process rows, for pairs that straddle ranks, are stashed by PETSc), and a KSP chosen by
 PETSc options. One factorisation serves both right-hand sides of a step (rate-proportional and
 rate-independent). The nonzero pattern is fixed between pair-list rebuilds, so PETSc reuses the
-symbolic factorisation.
+symbolic factorisation; the matrix is preallocated exactly for it (row_counts).
 
 Matrix type: with the default solver (MUMPS Cholesky) SBAIJ, the upper triangle in 3×3 blocks,
 which PETSc fills 6× faster than AIJ (0.8 against 4.9 ms per step at N = 8000) for the same
@@ -47,6 +47,25 @@ class Pattern:
         return keep, indptr, self.cols[keep], rowmap.astype(PETSc.IntType)
 
 
+def row_counts(comm: MPI.Comm, n_owned: int, rows: np.ndarray,
+               cols: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Blocks per owned block row, in the columns this rank owns (PETSc's diagonal part) and
+    in the others, for the blocks (rows, cols) that all ranks will set (global block indices;
+    a block may be set by several ranks, and a rank sets blocks in rows it does not own, for
+    pairs that straddle ranks, so each row's blocks are gathered on its owner). Collective."""
+    starts = np.cumsum([0] + comm.allgather(n_owned))
+    lo, hi, nb = starts[comm.rank], starts[comm.rank + 1], max(int(starts[-1]), 1)
+    key = rows.astype(np.int64) * nb + cols
+    if comm.size > 1:
+        owner = np.searchsorted(starts, rows, side="right") - 1
+        key = np.concatenate(comm.alltoall([key[owner == r] for r in range(comm.size)]))
+    key = np.unique(key)
+    r, c = key // nb - lo, key % nb
+    inside = (c >= lo) & (c < hi)
+    return (np.bincount(r[inside], minlength=n_owned).astype(PETSc.IntType),
+            np.bincount(r[~inside], minlength=n_owned).astype(PETSc.IntType))
+
+
 class SolverError(RuntimeError):
     """The linear solve failed (an iterative solver that did not converge). Collective: the
     converged reason is the same on every rank."""
@@ -88,17 +107,21 @@ class ResistanceSolver:
         A = PETSc.Mat().create(comm=self.comm)
         A.setSizes(((3 * n_owned, None), (3 * n_owned, None)), bsize=3)
         A.setType(self.mat_type)
-        blocked = A.getType() in ("seqsbaij", "mpisbaij", "seqbaij", "mpibaij")
-        # room for 16 blocks per block row (a particle has fewer neighbours than that)
-        A.setPreallocationNNZ((16, 16) if blocked else (3 * 16, 3 * 16))
-        A.setOption(PETSc.Mat.Option.NEW_NONZERO_ALLOCATION_ERR, False)
-        A.setOption(PETSc.Mat.Option.SYMMETRIC, True)
-        A.setOption(PETSc.Mat.Option.SPD, True)
-        self.A, self.pattern = A, pattern
         if "sbaij" in A.getType():
             self.csr = pattern.upper()
         else:
             self.csr = (None, pattern.indptr, pattern.cols, pattern.rowmap)
+        _, indptr, cols, rowmap = self.csr
+        rows = np.repeat(rowmap, np.diff(indptr))
+        d_nnz, o_nnz = row_counts(self.comm, n_owned, rows, cols)
+        if A.getType() not in ("seqsbaij", "mpisbaij", "seqbaij", "mpibaij"):
+            d_nnz, o_nnz = np.repeat(3 * d_nnz, 3), np.repeat(3 * o_nnz, 3)  # scalar rows
+        A.setPreallocationNNZ((d_nnz, o_nnz))
+        # the counts are exact: a block outside them is a bug, not a reason to malloc
+        A.setOption(PETSc.Mat.Option.NEW_NONZERO_ALLOCATION_ERR, True)
+        A.setOption(PETSc.Mat.Option.SYMMETRIC, True)
+        A.setOption(PETSc.Mat.Option.SPD, True)
+        self.A, self.pattern = A, pattern
         self.fill(np.zeros((pattern.n_blocks, 3, 3)))
         self.ksp.setOperators(A)
         _apply(self.options)    # the factor, made at the next solve, reads them (MUMPS ICNTL)
