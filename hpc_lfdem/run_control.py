@@ -147,7 +147,7 @@ def run(sim, writer, loop: Loop, stop: StopSignals, quiet: bool = False) -> str:
     flags = np.zeros(5, dtype=np.int32)
     last_rate = float("inf")
     watch = guards.Watch(sim.scene)
-    judged, last_sol = None, None
+    judged, last_sol, shown = None, None, None
     # a signal during the set-up (caught since run_cli.main began) stops before any step
     flags[0] = stop.received
     comm.Allreduce(MPI.IN_PLACE, flags, op=MPI.MAX)
@@ -157,13 +157,17 @@ def run(sim, writer, loop: Loop, stop: StopSignals, quiet: bool = False) -> str:
             if snapshot_due(sim, loop):     # positions and velocities of one instant
                 writer.snapshot(sim.solve())
                 loop.next_snap += r.snapshot_every
-            sol = sim.step(strain_end=landing_strain(sim, loop))
+            # the step about to be taken is number sim.steps + 1; under rate control only
+            # the recorded ones need stresses (snapshots solve again, with them)
+            record = sim.steps % r.timeseries_every == 0 or sim.scene.flow.mode == "stress"
+            sol = sim.step(strain_end=landing_strain(sim, loop), stresses=record)
         except SolverError as exc:                # a guard too: stop with what is written
             judged = "failed", f"{exc}, at step {sim.steps} (strain {sim.strain:.6g})"
             break
         last_rate, last_sol = sol.shear_rate, sol
-        if (sim.steps - 1) % r.timeseries_every == 0 or sim.scene.flow.mode == "stress":
+        if record:
             writer.record(sol)
+            shown = sol
         now = time.perf_counter()
         flags[0] = stop.received
         flags[1] = comm.rank == 0 and now - last_status >= STATUS_SECONDS
@@ -193,7 +197,8 @@ def run(sim, writer, loop: Loop, stop: StopSignals, quiet: bool = False) -> str:
             rate = (sim.steps - steps0) / (now - t0)
             strain_rate = abs(sim.strain) / (now - t0)
             eta = (r.strain - abs(sim.strain)) / max(strain_rate, 1e-300)
-            visc = sol.stress_total[1] / sol.shear_rate if sol.shear_rate else float("nan")
+            visc = (shown.stress_total[1] / shown.shear_rate if shown.shear_rate
+                    else float("nan"))          # of the last recorded step
             print(f"strain {sim.strain:8.4f}  rate {sol.shear_rate:9.4g}  eta {visc:9.4g}  "
                   f"{rate:7.1f} steps/s  ETA {eta:7.0f} s  imbalance {sim.imbalance:.2f}",
                   flush=True)

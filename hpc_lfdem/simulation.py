@@ -126,6 +126,7 @@ class Simulation:
         self.limit_inconsistent = 0    # contacts left sliding against their verdict (summed
                                        # over solves): see FREE_ROUNDS
         self.imbalance = 1.0
+        self.skip_stresses = False     # set by step(stresses=False) under rate control
         self.solver = ResistanceSolver(comm, scene.solver.options)
         self.timers: dict[str, float] = defaultdict(float)   # seconds, by phase
         self.pi = np.zeros(0, dtype=np.int64)
@@ -303,7 +304,11 @@ class Simulation:
         repulsion), each as (hydro, contact, repulsive) sums (η0γ̇0 units, (xx, xy, yy)),
         booked as LF-DEM (Stress.cpp): a part's lubrication stresslets go with its force,
         the dashpots' r ⊗ F with the contacts whatever velocity drives them; the solvent's
-        η0 γ̇ with the rate-proportional hydro part. Also η_E, σ_ri and the shear rate."""
+        η0 γ̇ with the rate-proportional hydro part. Also η_E, σ_ri and the shear rate.
+        All NaN but the rate when the step skips them (rate control: step(stresses=False))."""
+        if self.skip_stresses:
+            nan = float("nan")
+            return np.full((3, 3, 3), nan), nan, nan, self.scene.flow.shear_rate
         args = (self.pos_all, self.radius_all, self.pi, self.pj, self.params, xi, coef,
                 active, dt)
         raw = np.zeros((3, 4, 3))
@@ -363,7 +368,8 @@ class Simulation:
         self.pos = pos0 + (v + aff) * dt
         self.pos_all = self._positions_all(self.pos)
 
-    def step(self, dt: float | None = None, strain_end: float | None = None) -> Solution:
+    def step(self, dt: float | None = None, strain_end: float | None = None,
+             stresses: bool = True) -> Solution:
         """One time step; returns the solution that moved the system (what is recorded):
         Euler, the one at the step's start; midpoint, the one at its midpoint. `dt` (explicit
         scheme only) replaces the time-step rule; the differential tests use it to follow
@@ -375,10 +381,21 @@ class Simulation:
         that would take |strain| past it is shortened to end on it, and a step of length 0
         follows, which solves at the new positions, re-tests the Coulomb limit there and
         leaves the dt rule the slip at the current velocities. That step is not counted in
-        `steps` (LF-DEM's t_ file counts it)."""
+        `steps` (LF-DEM's t_ file counts it).
+
+        `stresses = False`: the caller does not use this step's stresses. Under rate control
+        the solves then skip the pair stresslets (the returned stresses are NaN; nothing else
+        depends on them); under stress control they set the shear rate and are computed."""
         if strain_end is not None and strain_end <= abs(self.strain):
             raise ValueError(f"step: strain_end = {strain_end} is not beyond |strain| = "
                              f"{abs(self.strain)}")
+        self.skip_stresses = not stresses and self.scene.flow.mode == "rate"
+        try:
+            return self._step(dt, strain_end)
+        finally:
+            self.skip_stresses = False
+
+    def _step(self, dt: float | None, strain_end: float | None) -> Solution:
         dt, sol, memo = self.scheme.start(self, dt, self.integrator.fraction)
         landing = False
         if strain_end is not None:
@@ -399,7 +416,7 @@ class Simulation:
         if landing:
             if use is sol:    # Euler: on the output strain itself, not a rounding away from it
                 self.strain = math.copysign(strain_end, self.strain)
-            self.step(dt=0.0)
+            self._step(0.0, None)
             self.dt, self.steps = dt, self.steps - 1
         return use
 

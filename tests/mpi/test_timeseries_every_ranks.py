@@ -1,0 +1,48 @@
+"""Skipping the stress sums of unrecorded rate-controlled steps is collective: on this job's
+ranks a run with run.timeseries_every = 5 records, bit for bit, the rows of the run with
+timeseries_every = 1 at its steps, and the same snapshots. CG, a deterministic solver, so
+that two runs on 2 ranks can be compared bit for bit (MUMPS on 2 ranks is not, see
+test_resume_ranks.py)."""
+from __future__ import annotations
+
+import os
+
+import h5py
+import numpy as np
+from mpi4py import MPI
+
+from hpc_lfdem import cli
+
+EVERY, STEPS = 5, 30
+ARGS = ["--quiet", "--set", "particles.N=200", "--set", 'flow.mode="rate"',
+        "--set", "run.disp_max=0.01", "--set", "run.snapshot_every=0.004",
+        "--set", f"run.max_steps={STEPS}",
+        "--set", 'solver.options="-ksp_type cg -pc_type jacobi -ksp_rtol 1e-13"']
+
+
+def read(path):
+    with h5py.File(path, "r") as f:
+        ts = {k: f["timeseries"][k][()] for k in f["timeseries"] if k != "wall"}
+        snaps = [{k: g[k][()] for k in g} for g in f["snapshots"].values()]
+        ranks = int(f["provenance"].attrs["ranks"])
+    return ts, snaps, ranks
+
+
+def test_rows_and_snapshots_match_every_step_run(tmp_path_factory):
+    comm = MPI.COMM_WORLD
+    d = comm.bcast(str(tmp_path_factory.mktemp("every")) if comm.rank == 0 else None, root=0)
+    paths = [os.path.join(d, f"every{k}.h5") for k in (1, EVERY)]
+    codes = [cli.main(["run", "-o", p, *ARGS, "--set", f"run.timeseries_every={k}"])
+             for p, k in zip(paths, (1, EVERY))]
+    comm.Barrier()
+    got = comm.bcast([read(p) for p in paths] if comm.rank == 0 else None, root=0)
+    assert codes == [0, 0]
+    (ts1, snaps1, r1), (ts5, snaps5, r5) = got
+    assert r1 == r5 == comm.size
+    assert len(ts5["strain"]) == STEPS // EVERY
+    for k in ts1:
+        assert np.array_equal(ts5[k], ts1[k][::EVERY], equal_nan=True), k
+    assert len(snaps5) == len(snaps1) > 2
+    for a, b in zip(snaps5, snaps1):
+        for k in a:
+            assert np.array_equal(a[k], b[k]), k
