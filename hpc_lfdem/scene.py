@@ -92,7 +92,10 @@ SCHEMA: dict[str, dict[str, Key]] = {
                               "is shortened to end on it and followed by a step of length 0 "
                               "(the next dt then takes the slip at the current velocities); "
                               "0: every step full length. docs/validation.md"),
-        "timeseries_every": Key(int, 1, 1, None, doc="steps between time-series rows"),
+        "timeseries_every": Key(int, 1, 1, None,
+                                doc="steps between time-series rows under rate control (stress "
+                                    "control records every step); the steps in between skip "
+                                    "the stress sums"),
         "max_steps": Key(int, 0, 0, None, doc="stop after this many steps (0: no limit)"),
         "skin": Key(float, 0.15, 0.0, 2.0, lo_open=True, doc="neighbour-list skin, in a"),
         "progress_every": Key(float, 10.0, 0.0, None, doc="seconds between progress lines"),
