@@ -197,8 +197,8 @@ def run(sim, writer, loop: Loop, stop: StopSignals, quiet: bool = False) -> str:
             rate = (sim.steps - steps0) / (now - t0)
             strain_rate = abs(sim.strain) / (now - t0)
             eta = (r.strain - abs(sim.strain)) / max(strain_rate, 1e-300)
-            visc = (shown.stress_total[1] / shown.shear_rate if shown.shear_rate
-                    else float("nan"))          # of the last recorded step
+            visc = (shown.stress_total[1] / shown.shear_rate      # the last recorded step
+                    if shown is not None and shown.shear_rate else float("nan"))
             print(f"strain {sim.strain:8.4f}  rate {sol.shear_rate:9.4g}  eta {visc:9.4g}  "
                   f"{rate:7.1f} steps/s  ETA {eta:7.0f} s  imbalance {sim.imbalance:.2f}",
                   flush=True)

@@ -7,8 +7,9 @@ from __future__ import annotations
 import h5py
 import numpy as np
 import pytest
+from mpi4py import MPI
 
-from hpc_lfdem import assembly, cli
+from hpc_lfdem import assembly, cli, scene
 from hpc_lfdem.simulation import Simulation
 
 EVERY, STEPS = 5, 40
@@ -82,3 +83,14 @@ def test_unrecorded_steps_skip_the_stress_sums(runs):
         # one solve per step and per snapshot, each with the same sums (one per part)
         per_solve, rest = divmod(n_every1, STEPS + len(snaps))
         assert rest == 0 and n_skip == per_solve * (STEPS // EVERY + len(snaps))
+
+
+def test_progress_line_before_any_recorded_step(capsys):
+    """The progress line shows the last recorded step's viscosity, NaN before the first."""
+    sim = Simulation(scene.load(None, ["particles.N=50", 'flow.mode="rate"',
+                                       "run.timeseries_every=5", "run.progress_every=0",
+                                       "run.max_steps=4"]), MPI.COMM_SELF)
+    sim.step()
+    sim.step()                     # as after a resume: steps 3 and 4 are not recorded
+    assert sim.run(quiet=False) == "finished"
+    assert "eta       nan" in capsys.readouterr().out
