@@ -381,9 +381,9 @@ class Simulation:
         `strain_end` (explicit scheme; > |strain|): LF-DEM's output protocol
         (System::adaptTimeStep(time_end, strain_end), then its last step of length 0): a step
         that would take |strain| past it is shortened to end on it, and a step of length 0
-        follows, which solves at the new positions, re-tests the Coulomb limit there and
-        leaves the dt rule the slip at the current velocities. That step is not counted in
-        `steps` (LF-DEM's t_ file counts it).
+        follows, which solves at the new positions and leaves the dt rule the slip at the
+        current velocities. That step is not counted in `steps` (LF-DEM's t_ file counts
+        it), and the contact states stay those of the landing step (below).
 
         `stresses = False`: the caller does not use this step's stresses. Under rate control
         the solves then skip the pair stresslets (the returned stresses are NaN; nothing else
@@ -424,7 +424,14 @@ class Simulation:
             # then differs from Σ γ̇ dt by the corrector's change of γ̇ within the step (O(dt²);
             # LF-DEM's predictor-corrector moves the strain and the box with the predictor's)
             self.strain = math.copysign(strain_end, self.strain)
+            # The step of length 0 re-tests the Coulomb limit where the landing step has
+            # just clipped springs to it: a round-off comparison, which LF-DEM's int files
+            # show as about 2 in 3 sliding contacts printed non-sliding. The states do not
+            # enter the explicit scheme's forces or dt, so the landing step's are kept and
+            # the snapshots show which contacts are at the limit.
+            kept = self.state.copy()
             self._step(0.0, None)
+            self.state[:] = kept
             self.dt, self.steps = dt, self.steps - 1
         return use
 

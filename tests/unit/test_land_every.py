@@ -73,3 +73,21 @@ def test_a_run_extended_past_its_end_takes_the_same_steps(tmp_path):
     assert cli.main(["run", "--resume", b, "--quiet", "--set", "run.strain=0.02"]) == 0
     sa, sb = _read(a)[0], _read(b)[0]
     assert np.array_equal(sa, sb)
+
+
+def test_snapshot_states_are_the_landing_steps(tmp_path):
+    """The step of length 0 re-tests the Coulomb limit at round-off; the states kept are the
+    landing step's, so a snapshot's sliding contacts are those at the limit (LF-DEM's int
+    files print about 2 in 3 of them non-sliding). σ = 10: many contacts slide."""
+    p = str(tmp_path / "s.h5")
+    assert cli.main(["run", "-o", p, *BASE, "--set", "run.land_every=0.002",
+                     "--set", "flow.stress=10", "--set", "particles.phi=0.78"]) == 0
+    at_limit = printed = 0
+    with h5py.File(p, "r") as f:
+        for g in f["snapshots"].values():
+            st = g["contact_state"][()]
+            lim = np.abs(g["force_tangential"][()]) >= (1 - 1e-9) * g["force_normal"][()]
+            assert np.array_equal(st == 3, lim & (st >= 2))
+            at_limit += int(np.sum(lim))
+            printed += int(np.sum(st == 3))
+    assert at_limit > 20 and printed == at_limit
