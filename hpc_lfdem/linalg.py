@@ -16,7 +16,12 @@ from mpi4py import MPI
 from petsc4py import PETSc
 
 # Measured default (scripts/bench_solver.py): MUMPS Cholesky on any number of ranks.
-DEFAULT_OPTIONS = "-ksp_type preonly -pc_type cholesky -pc_factor_mat_solver_type mumps"
+# ICNTL(14) 100: MUMPS's workspace 100 % above its analysis estimate (its default 20 %). On 2
+# ranks the parallel LDLᵀ's delayed pivots outgrew 20 % in a σ = 100, N = 500 run at step
+# 4830 (INFOG(1) = -9, "workspace too small", seen as KSP reason -11); the same state
+# factorises with 100 %. Memory only: the factor and the numbers do not change.
+DEFAULT_OPTIONS = ("-ksp_type preonly -pc_type cholesky -pc_factor_mat_solver_type mumps "
+                   "-mat_mumps_icntl_14 100")
 PREFIX = "lfdem_"
 # MUMPS INFOG(7), the ordering effectively used
 MUMPS_ORDERINGS = {0: "AMD", 1: "user", 2: "AMF", 3: "SCOTCH", 4: "PORD", 5: "METIS", 6: "QAMD"}
