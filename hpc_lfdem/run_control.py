@@ -113,10 +113,15 @@ class NoWriter:
         pass
 
 
+def _tol(sim) -> float:
+    """How near an output strain counts as on it: LAND_TOL with landing steps, else exact."""
+    return LAND_TOL if sim.scene.run.land_every > 0 else 0.0
+
+
 def done(sim) -> bool:
     r = sim.scene.run
-    tol = LAND_TOL if r.land_every > 0 else 0.0
-    return abs(sim.strain) >= r.strain - tol or (r.max_steps > 0 and sim.steps >= r.max_steps)
+    return (abs(sim.strain) >= r.strain - _tol(sim)
+            or (r.max_steps > 0 and sim.steps >= r.max_steps))
 
 
 def landing_strain(sim, loop: Loop) -> float | None:
@@ -132,8 +137,7 @@ def landing_strain(sim, loop: Loop) -> float | None:
 
 
 def snapshot_due(sim, loop: Loop) -> bool:
-    tol = LAND_TOL if sim.scene.run.land_every > 0 else 0.0
-    return abs(sim.strain) >= loop.next_snap - tol
+    return abs(sim.strain) >= loop.next_snap - _tol(sim)
 
 
 def run(sim, writer, loop: Loop, stop: StopSignals, quiet: bool = False) -> str:
