@@ -28,8 +28,10 @@ from hpc_lfdem import scene
 from hpc_lfdem.io import lfdem
 from hpc_lfdem.simulation import Simulation
 from test_lfdem_fixtures import HERE, SCENE
+from test_lfdem_skipped_updates import _script
 
-LFDEM_RANGE = 2.5     # LF-DEM's interaction range, (2 + lub_max_gap)(a_i + a_j)/2
+_SKIPPED = _script()        # scripts/lfdem_skipped_updates.py
+
 
 
 def _start(sigma: float) -> Simulation:
@@ -42,11 +44,8 @@ def _start(sigma: float) -> Simulation:
 
 
 def _in_range(sim: Simulation) -> set:
-    d = sim.pos_all[sim.pj] - sim.pos_all[sim.pi]
-    r = np.hypot(*d.T) / (0.5 * (sim.radius_all[sim.pi] + sim.radius_all[sim.pj]))
-    g = sim.gid_all
-    return {(min(int(g[a]), int(g[b])), max(int(g[a]), int(g[b])))
-            for a, b, q in zip(sim.pi, sim.pj, r) if q < LFDEM_RANGE}
+    """The pairs within LF-DEM's interaction range (the skipped-updates script's test)."""
+    return set(_SKIPPED.in_range(sim))
 
 
 @pytest.mark.parametrize("name, sigma, clean", [("dense_N250_dt_s10", 10.0, 79),
