@@ -8,7 +8,8 @@ symbolic factorisation; the matrix is preallocated exactly for it (row_counts).
 Matrix type: with the default solver (MUMPS Cholesky) SBAIJ, the upper triangle in 3×3 blocks,
 which PETSc fills 6× faster than AIJ (0.8 against 4.9 ms per step at N = 8000) for the same
 factorisation time; with any solver chosen in the options AIJ (CHOLMOD, GAMG and hypre need
-it), unless the options give `-mat_type`."""
+it), unless the options give `-mat_type`. MUMPS refuses BAIJ for Cholesky (the default
+included) and SBAIJ for LU: ResistanceSolver raises OptionsError for those at once."""
 from __future__ import annotations
 
 import numpy as np
@@ -71,6 +72,30 @@ def row_counts(comm: MPI.Comm, n_owned: int, rows: np.ndarray,
             np.bincount(r[~inside], minlength=n_owned).astype(PETSc.IntType))
 
 
+# The matrix types each MUMPS factorisation takes (PETSc 3.18, on one rank and on several):
+# MUMPS refuses BAIJ for Cholesky and SBAIJ for LU.
+MUMPS_MAT_TYPES = {"cholesky": ("sbaij", "aij"), "lu": ("aij", "baij")}
+
+
+class OptionsError(ValueError):
+    """solver.options that PETSc would refuse at the first factorisation; the message names
+    the option and the combinations allowed."""
+
+
+def check_mumps_mat_type(mat_type: str, pc_type: str, package: str, default: bool) -> None:
+    """Raise OptionsError when MUMPS is asked to factorise a matrix type it does not take."""
+    base = mat_type[3:] if mat_type.startswith(("seq", "mpi")) else mat_type
+    allowed = MUMPS_MAT_TYPES.get(pc_type)
+    if package != "mumps" or allowed is None or base not in ("aij", "baij", "sbaij") \
+            or base in allowed:
+        return
+    what = "the default solver, MUMPS Cholesky" if default else f"MUMPS (-pc_type {pc_type})"
+    raise OptionsError(f"-mat_type {base} does not work with {what}; allowed with MUMPS: "
+                       "-pc_type cholesky with -mat_type sbaij (the default) or aij, "
+                       "-pc_type lu with -mat_type aij or baij (e.g. '-ksp_type preonly "
+                       "-pc_type lu -pc_factor_mat_solver_type mumps -mat_type baij')")
+
+
 class SolverError(RuntimeError):
     """The linear solve failed (an iterative solver that did not converge). Collective: the
     converged reason is the same on every rank."""
@@ -91,6 +116,8 @@ class ResistanceSolver:
         self.options = (_parse_options(DEFAULT_OPTIONS) if default else []) + given
         _apply(self.options)
         self.mat_type = opts.getString("mat_type", "sbaij" if default else "aij")
+        check_mumps_mat_type(self.mat_type, opts.getString("pc_type", ""),
+                             opts.getString("pc_factor_mat_solver_type", ""), default)
         self.ksp = PETSc.KSP().create(comm=comm)
         self.ksp.setOptionsPrefix(PREFIX)
         self.A = None
@@ -125,7 +152,10 @@ class ResistanceSolver:
         # the counts are exact: a block outside them is a bug, not a reason to malloc
         A.setOption(PETSc.Mat.Option.NEW_NONZERO_ALLOCATION_ERR, True)
         A.setOption(PETSc.Mat.Option.SYMMETRIC, True)
-        A.setOption(PETSc.Mat.Option.SPD, True)
+        # PETSc 3.18's MPIBAIJ rejects MAT_SPD ("unknown option 15"); its main reader, MUMPS
+        # Cholesky, refuses BAIJ anyway
+        if A.getType() != "mpibaij":
+            A.setOption(PETSc.Mat.Option.SPD, True)
         self.A, self.pattern = A, pattern
         self.fill(np.zeros((pattern.n_blocks, 3, 3)))
         self.ksp.setOperators(A)

@@ -44,23 +44,33 @@ def check_output(path: str, overwrite: bool = False, must_exist: bool = False) -
         raise InputError(f"-o {path}: the file is not writable")
 
 
-def check_solver(options: str) -> None:
-    """PETSc accepts solver.options: they parse, and a solver made with them solves a 1-block
-    system on this process."""
+def check_solver(options: str, ranks: int = 1) -> None:
+    """PETSc accepts solver.options for a run on `ranks` ranks: they parse, and a solver made
+    with them solves a 1-block system on this process, with the matrix type the run will
+    have (MPI types on several ranks: PETSc's support differs, e.g. `-pc_type cholesky
+    -mat_type baij` gets PETSc's own Cholesky on one rank, MUMPS's, which refuses BAIJ, on
+    several)."""
     from petsc4py import PETSc
 
-    from hpc_lfdem.linalg import Pattern, ResistanceSolver
+    from hpc_lfdem.linalg import OptionsError, Pattern, ResistanceSolver
     from mpi4py import MPI
     s = None
     try:
         s = ResistanceSolver(MPI.COMM_SELF, options)
+        if ranks > 1 and s.mat_type in ("aij", "baij", "sbaij"):
+            s.mat_type = "mpi" + s.mat_type
         s.set_pattern(1, Pattern(np.zeros(1, np.int64), np.zeros(1, np.int64)))
         s.fill(np.eye(3)[None])
         x = s.solve_columns(np.ones((1, 3, 2)), np.zeros(0, np.int64), np.zeros((0, 3, 2)))
         if not np.allclose(x, 1.0, rtol=1e-6):
             raise RuntimeError("it does not solve the identity")
+    except OptionsError as exc:
+        raise InputError(f"solver.options = {options!r}: {exc}") from None
     except (ValueError, RuntimeError, PETSc.Error) as exc:
-        msg = str(exc).splitlines()[0] if str(exc) else type(exc).__name__
+        # PETSc's own reason is the last line of its error stack ("[0] ..."), the first
+        # only its error code
+        lines = [ln for ln in str(exc).splitlines() if ln.strip()]
+        msg = lines[-1].removeprefix("[0] ").strip() if lines else type(exc).__name__
         raise InputError(f"solver.options = {options!r}: PETSc rejects it ({msg}); expected "
                          "PETSc KSP/PC options, e.g. '-ksp_type cg -pc_type icc'") from None
     finally:

@@ -66,7 +66,7 @@ def _prepare_new(args, comm):
     out = args.output or os.path.join("runs", f"{name}.h5")
     preflight.check_output(out, overwrite=args.overwrite)
     preflight.check_ranks(sc, comm.size)
-    preflight.check_solver(sc.solver.options)
+    preflight.check_solver(sc.solver.options, comm.size)
     initial, shift = None, 0.0
     if sc.particles.init_file:
         from hpc_lfdem.io.runfile import read_initial, read_shift
@@ -112,7 +112,7 @@ def _prepare_resume(args, comm):
                          + (f", and {len(changed) - 1} more" if len(changed) > 1 else "")
                          + "); a resume may change only " + ", ".join(sorted(RESUME_SAFE)))
     preflight.check_ranks(sc, comm.size)
-    preflight.check_solver(sc.solver.options)
+    preflight.check_solver(sc.solver.options, comm.size)
     ck["path"] = used
     return sc, path, ck
 

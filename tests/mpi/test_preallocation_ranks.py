@@ -1,7 +1,7 @@
 """Exact preallocation across ranks: with slab ghosts whose rows belong to another rank (pairs
 straddling the slab boundary set blocks in the other rank's rows, which PETSc stashes and
 sends), every rank's part of the matrix has no mallocs and as many entries allocated as used,
-for SBAIJ and AIJ (PETSc's local info sums the diagonal and off-diagonal parts: a block
+for SBAIJ, AIJ and BAIJ (PETSc's local info sums the diagonal and off-diagonal parts: a block
 counted in the wrong one would leave one over-allocated and make the other malloc); the total
 matches the same system on one rank. All collective calls happen before the assertions."""
 from __future__ import annotations
@@ -16,16 +16,21 @@ from hpc_lfdem.simulation import Simulation
 
 SCENE = ["particles.N=300", "particles.phi=0.7", "box.aspect=4", "run.disp_max=0.005"]
 
+# BAIJ with MUMPS LU (MUMPS Cholesky refuses BAIJ)
+OPTIONS = {"sbaij": "", "aij": "",
+           "baij": "-ksp_type preonly -pc_type lu -pc_factor_mat_solver_type mumps"}
+
 
 def info(A):
     i = A.getInfo(PETSc.Mat.InfoType.LOCAL)
     return i["nz_allocated"], i["nz_used"], i["mallocs"]
 
 
-@pytest.mark.parametrize("mat_type", ["sbaij", "aij"])
+@pytest.mark.parametrize("mat_type", ["sbaij", "aij", "baij"])
 def test_exact_preallocation_two_ranks(mat_type):
     comm = MPI.COMM_WORLD
-    sc = scene.load(None, SCENE + [f'solver.options="-mat_type {mat_type}"'])
+    opts = f"{OPTIONS[mat_type]} -mat_type {mat_type}"
+    sc = scene.load(None, SCENE + [f'solver.options="{opts}"'])
     par, ref = Simulation(sc, comm), Simulation(sc, MPI.COMM_SELF)
     lo, hi = par.row[0], par.row[-1] + 1
     ghost_rows = par.row_all[par.n:]

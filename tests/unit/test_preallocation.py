@@ -1,7 +1,8 @@
 """The resistance matrix is preallocated exactly from its block pattern (issue "Accuracy"):
 PETSc reports no mallocs and as many entries allocated as used after every fill, for the
-default SBAIJ (upper triangle, in blocks) and for AIJ (the whole matrix, in scalars); an
-entry outside the pattern is an error instead of a silent malloc."""
+default SBAIJ (upper triangle, in blocks), for AIJ (the whole matrix, in scalars) and for BAIJ
+(the whole matrix, in blocks); an entry outside the pattern is an error instead of a silent
+malloc."""
 from __future__ import annotations
 
 import numpy as np
@@ -15,15 +16,20 @@ from hpc_lfdem.simulation import Simulation
 
 SCENE = ["particles.N=200", "particles.phi=0.7", "run.disp_max=0.005"]
 
+# BAIJ with MUMPS LU (MUMPS Cholesky refuses BAIJ)
+OPTIONS = {"sbaij": "", "aij": "",
+           "baij": "-ksp_type preonly -pc_type lu -pc_factor_mat_solver_type mumps"}
+
 
 def info(A):
     i = A.getInfo(PETSc.Mat.InfoType.LOCAL)
     return i["nz_allocated"], i["nz_used"], i["mallocs"]
 
 
-@pytest.mark.parametrize("mat_type", ["sbaij", "aij"])
+@pytest.mark.parametrize("mat_type", ["sbaij", "aij", "baij"])
 def test_exact_preallocation_one_rank(mat_type):
-    sc = scene.load(None, SCENE + [f'solver.options="-mat_type {mat_type}"'])
+    opts = f"{OPTIONS[mat_type]} -mat_type {mat_type}"
+    sc = scene.load(None, SCENE + [f'solver.options="{opts}"'])
     sim = Simulation(sc, MPI.COMM_SELF)
     assert sim.solver.A.getType() == "seq" + mat_type
     rebuilds = sim.rebuilds
