@@ -159,10 +159,10 @@ def run(sim, writer, loop: Loop, stop: StopSignals, quiet: bool = False) -> str:
     while not stopped and not done(sim):
         try:
             if snapshot_due(sim, loop):     # positions and velocities of one instant
-                writer.snapshot(sim.solve())
+                writer.snapshot(sim.solve(stresses=False))
                 loop.next_snap += r.snapshot_every
             # the step about to be taken is number sim.steps + 1; under rate control only
-            # the recorded ones need stresses (snapshots solve again, with them)
+            # the recorded ones need stresses (a snapshot has none)
             record = sim.steps % r.timeseries_every == 0 or sim.scene.flow.mode == "stress"
             sol = sim.step(strain_end=landing_strain(sim, loop), stresses=record)
         except SolverError as exc:                # a guard too: stop with what is written
@@ -219,7 +219,7 @@ def run(sim, writer, loop: Loop, stop: StopSignals, quiet: bool = False) -> str:
         loop.next_snap += r.snapshot_every
     reason = "" if final else ("stop" if stopped else outcome if judged else "end")
     try:
-        writer.snapshot(sim.solve(), reason=reason)
+        writer.snapshot(sim.solve(stresses=False), reason=reason)
     except SolverError:       # the diagnostic snapshot without a solution: positions only
         if last_sol is not None:
             writer.snapshot(last_sol, reason=reason)

@@ -7,6 +7,7 @@ velocities → stresses → γ̇ (stress control) → integrator → contact his
 """
 from __future__ import annotations
 
+import contextlib
 import math
 import time
 from collections import defaultdict
@@ -128,7 +129,7 @@ class Simulation:
         self.limit_inconsistent = 0    # contacts left sliding against their verdict (summed
                                        # over solves): see FREE_ROUNDS
         self.imbalance = 1.0
-        self.skip_stresses = False     # set by step(stresses=False) under rate control
+        self.skip_stresses = False     # rate control: the solves' stresses are not used
         self.solver = ResistanceSolver(comm, scene.solver.options)
         self.timers: dict[str, float] = defaultdict(float)   # seconds, by phase
         self.pi = np.zeros(0, dtype=np.int64)
@@ -244,7 +245,8 @@ class Simulation:
         return np.concatenate([values, self.domain.forward(self.ghosts, values)])
 
     # ---------------------------------------------------------------- physics
-    def solve(self, external: np.ndarray | None = None, dt: float = 0.0) -> Solution:
+    def solve(self, external: np.ndarray | None = None, dt: float = 0.0,
+              stresses: bool = True) -> Solution:
         """Velocities and stresses at the current positions (pos_all). `external` (n, 3):
         optional force and torque on the owned particles (rate-independent, booked with the
         contacts), for checks. Three right-hand sides are solved with one factorisation: the
@@ -252,7 +254,12 @@ class Simulation:
         velocity part's stresslets go to its own force, as LF-DEM books them. Explicit scheme
         (LF-DEM's): dt is ignored. Implicit scheme, dt > 0: the conservative pair forces
         (contact springs, normal and tangential of non-sliding contacts, and the repulsion)
-        are taken at the end of a step of that length (backward Euler, docs/physics.md)."""
+        are taken at the end of a step of that length (backward Euler, docs/physics.md).
+        `stresses = False`: the caller uses the velocities and the shear rate only (a
+        snapshot); under rate control the pair stresslets are then skipped (NaN)."""
+        if not stresses:
+            with self._stresses_unused():
+                return self.solve(external, dt)
         t0 = time.perf_counter()
         nb = self.solver.pattern.n_blocks
         m, n_all = len(self.pi), len(self.pos_all)
@@ -301,13 +308,24 @@ class Simulation:
                         stress_total=hydro + cont + rep, f_rp=f_rp, f_ri=f_c + f_r,
                         active=active, fn=fn, xi=xi, state=state, limited=limited)
 
+    @contextlib.contextmanager
+    def _stresses_unused(self, unused: bool = True):
+        """Within it (if `unused`) no solve's stresses are used: under rate control they are
+        skipped. Under stress control they set the shear rate and are always computed."""
+        before = self.skip_stresses
+        self.skip_stresses = before or (unused and self.scene.flow.mode == "rate")
+        try:
+            yield
+        finally:
+            self.skip_stresses = before
+
     def _stresses(self, v_parts, xi, coef, active, dt):
         """Stresses of the three velocity parts (rate-proportional at γ̇ = 1, contact,
         repulsion), each as (hydro, contact, repulsive) sums (η0γ̇0 units, (xx, xy, yy)),
         booked as LF-DEM (Stress.cpp): a part's lubrication stresslets go with its force,
         the dashpots' r ⊗ F with the contacts whatever velocity drives them; the solvent's
         η0 γ̇ with the rate-proportional hydro part. Also η_E, σ_ri and the shear rate.
-        All NaN but the rate when the step skips them (rate control: step(stresses=False))."""
+        All NaN but the rate when they are not used (rate control: _stresses_unused)."""
         if self.skip_stresses:
             nan = float("nan")
             return np.full((3, 3, 3), nan), nan, nan, self.scene.flow.shear_rate
@@ -387,20 +405,21 @@ class Simulation:
 
         `stresses = False`: the caller does not use this step's stresses. Under rate control
         the solves then skip the pair stresslets (the returned stresses are NaN; nothing else
-        depends on them); under stress control they set the shear rate and are computed."""
+        depends on them); under stress control they set the shear rate and are computed.
+        Under rate control the solves whose stresses no step returns skip them always: the
+        midpoint's predictor, the step of length 0 after a landing."""
         if strain_end is not None and strain_end <= abs(self.strain):
             raise ValueError(f"step: strain_end = {strain_end} is not beyond |strain| = "
                              f"{abs(self.strain)}")
         if strain_end is not None and self.params.implicit:
             raise ValueError("step(strain_end=...) needs run.scheme = 'explicit'")
-        self.skip_stresses = not stresses and self.scene.flow.mode == "rate"
-        try:
+        with self._stresses_unused(not stresses):
             return self._step(dt, strain_end)
-        finally:
-            self.skip_stresses = False
 
     def _step(self, dt: float | None, strain_end: float | None) -> Solution:
-        dt, sol, memo = self.scheme.start(self, dt, self.integrator.fraction)
+        # the scheme's solve is the step's solution unless the integrator solves again
+        with self._stresses_unused(not self.integrator.returns_start):
+            dt, sol, memo = self.scheme.start(self, dt, self.integrator.fraction)
         landing = False
         if strain_end is not None:
             # as LF-DEM: shortened whatever the sign of γ̇, and a step ending within LAND_TOL
@@ -430,7 +449,8 @@ class Simulation:
             # enter the explicit scheme's forces or dt, so the landing step's are kept and
             # the snapshots show which contacts are at the limit.
             kept = self.state.copy()
-            self._step(0.0, None)
+            with self._stresses_unused():
+                self._step(0.0, None)
             self.state[:] = kept
             self.dt, self.steps = dt, self.steps - 1
         return use

@@ -31,7 +31,8 @@ class Implicit:
     def start(self, sim, dt: float | None, fraction: float):
         if dt is not None:
             raise ValueError("step(dt=...) needs run.scheme = 'explicit'")
-        dt = sim.dt_next if sim.dt_next is not None else sim.time_step(sim.solve())
+        dt = sim.dt_next if sim.dt_next is not None else sim.time_step(
+            sim.solve(stresses=False))
         sol = sim.solve(dt=fraction * dt)
         allowed = sim.time_step(sol)
         if dt > 1.5 * allowed:
@@ -49,6 +50,7 @@ class Implicit:
 
 class Euler:
     fraction = 1.0          # of the step that the solves' implicit terms span
+    returns_start = True    # advance returns the scheme's first solve (else another)
 
     def advance(self, sim, scheme, sol, dt: float):
         """Move the system by dt; returns the solution that moved it."""
@@ -58,6 +60,7 @@ class Euler:
 
 class Midpoint:
     fraction = 0.5
+    returns_start = False
 
     def advance(self, sim, scheme, sol, dt: float):
         pos0, xi0, state0 = sim.pos.copy(), sim.xi.copy(), sim.state.copy()

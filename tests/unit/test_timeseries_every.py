@@ -1,7 +1,9 @@
-"""Under rate control with run.timeseries_every > 1 the steps whose row is not recorded skip
-the pair stresslets (issue "Accuracy"): the recorded rows and the snapshots are bit for bit
-those of the same run computing stresses every step, and those of timeseries_every = 1 at the
-recorded steps; the stress sums run only for the recorded steps and the snapshots."""
+"""Under rate control the solves whose stresses are not used skip the pair stresslets (issue
+"Accuracy"): the steps whose row is not recorded (run.timeseries_every > 1), the solves made
+for a snapshot, the midpoint's predictor, the step of length 0 after a landing. The recorded
+rows and the snapshots are bit for bit those of the same run computing the stresses of every
+solve, and those of timeseries_every = 1 at the recorded steps; the stress sums run only for
+the recorded steps' solutions. Under stress control (the stresses set γ̇) nothing is skipped."""
 from __future__ import annotations
 
 import h5py
@@ -28,27 +30,46 @@ def read(path):
     return ts, snaps
 
 
-@pytest.fixture(scope="module", params=list(VARIANTS))
-def runs(tmp_path_factory, request):
-    """{name: (time series, snapshots, pair_stress calls)} for timeseries_every = 1, = EVERY,
-    and = EVERY with stresses forced on every step (the behaviour before the skip)."""
-    d = tmp_path_factory.mktemp("every")
-    mp = pytest.MonkeyPatch()
+def count_stress_sums(mp):
+    """Counts the calls of assembly.pair_stress (one per velocity part of a solve)."""
     calls = [0]
-    real_stress, real_step = assembly.pair_stress, Simulation.step
+    real = assembly.pair_stress
 
     def counted(*args):
         calls[0] += 1
-        return real_stress(*args)
+        return real(*args)
 
     mp.setattr(assembly, "pair_stress", counted)
+    return calls
+
+
+def force_stresses(mp):
+    """Every solve computes its stresses: the path without any skip."""
+    real = Simulation._stresses
+
+    def always(self, *args):
+        skip, self.skip_stresses = self.skip_stresses, False
+        try:
+            return real(self, *args)
+        finally:
+            self.skip_stresses = skip
+
+    mp.setattr(Simulation, "_stresses", always)
+
+
+@pytest.fixture(scope="module", params=list(VARIANTS))
+def runs(tmp_path_factory, request):
+    """{name: (time series, snapshots, pair_stress calls)} for timeseries_every = 1, = EVERY,
+    and = EVERY with the stresses of every solve computed (the behaviour before the skips)."""
+    d = tmp_path_factory.mktemp("every")
+    mp = pytest.MonkeyPatch()
+    calls = count_stress_sums(mp)
     args = BASE + [w for v in VARIANTS[request.param] for w in ("--set", v)]
     out = {}
     for name, every, forced in (("every1", 1, False), ("skip", EVERY, False),
                                 ("forced", EVERY, True)):
         if forced:
-            mp.setattr(Simulation, "step", lambda self, dt=None, strain_end=None,
-                       stresses=True: real_step(self, dt, strain_end, True))
+            force_stresses(mp)
         calls[0] = 0
         path = str(d / f"{name}.h5")
         assert cli.main(["run", "-o", path, *args, "--set",
@@ -73,16 +94,41 @@ def test_recorded_rows_and_snapshots_unchanged(runs):
                 assert np.array_equal(a[k], b[k]), (name, k)
 
 
-def test_unrecorded_steps_skip_the_stress_sums(runs):
+def test_only_the_recorded_solutions_compute_stresses(runs):
     _, snaps, n_skip = runs["skip"]
     _, _, n_forced = runs["forced"]
     _, _, n_every1 = runs["every1"]
-    assert n_forced == n_every1 > 0
-    assert 0 < n_skip < n_forced / 2
-    if runs["variant"] == "explicit":
-        # one solve per step and per snapshot, each with the same sums (one per part)
-        per_solve, rest = divmod(n_every1, STEPS + len(snaps))
-        assert rest == 0 and n_skip == per_solve * (STEPS // EVERY + len(snaps))
+    assert 0 < n_skip < n_every1 / 2 and n_every1 < n_forced
+    if runs["variant"] != "implicit_step_limit":    # (there: sums per Coulomb round)
+        # the same sums (one per part) for each recorded step's solution, none for the
+        # snapshots, the midpoint's predictors and the steps of length 0 after a landing
+        per_solve, rest = divmod(n_skip, STEPS // EVERY)
+        assert rest == 0 and 1 <= per_solve <= 3 and n_every1 == per_solve * STEPS
+    if runs["variant"] == "explicit":     # before: one solve per step and per snapshot
+        assert n_forced == per_solve * (STEPS + len(snaps))
+    if runs["variant"] == "midpoint_landing":   # before: two per step, landing, snapshot
+        assert n_forced > per_solve * (2 * STEPS + len(snaps))
+
+
+def test_stress_control_computes_every_solves_stresses(tmp_path):
+    """Under stress control every solve's stresses set its shear rate: none is skipped (the
+    midpoint's predictor and the snapshots included), whatever run.timeseries_every."""
+    args = [a if a != 'flow.mode="rate"' else 'flow.mode="stress"' for a in BASE]
+    args += ["--set", 'run.integrator="midpoint"', "--set", "run.timeseries_every=5"]
+    mp = pytest.MonkeyPatch()
+    calls = count_stress_sums(mp)
+    counts, tables = [], []
+    for forced in (False, True):
+        if forced:
+            force_stresses(mp)
+        calls[0] = 0
+        path = str(tmp_path / f"stress{forced}.h5")
+        assert cli.main(["run", "-o", path, *args]) == 0
+        counts.append(calls[0])
+        tables.append(read(path))
+    mp.undo()
+    assert counts[0] == counts[1] > 0
+    assert len(tables[0][0]["strain"]) == STEPS     # every row recorded
 
 
 def test_progress_line_before_any_recorded_step(capsys):
