@@ -69,6 +69,17 @@ def test_known_failures_are_named(case, tmp_path, capsys):
     assert word in err
 
 
+@pytest.mark.xfail(strict=True, reason="known gap (docs/physics.md, run.land_every): with "
+                   "landings a rattling run creeps by tiny steps and the guard gives no verdict")
+def test_rattling_with_landings_is_named(tmp_path, capsys):
+    """The rattling_step case with landings every 0.1 strain: as in LF-DEM a step is cut at
+    an output also when γ̇ goes back, so the strain creeps (0.33 in 3,000 steps, 2,750 sign
+    changes measured) and the guard, which asks the strain to move on, never fires."""
+    sets = EXPECTED["rattling_step"][0] + ["run.land_every=0.1"]
+    code, out = run_case(tmp_path, sets, steps=3000)
+    assert code == 3, capsys.readouterr().err
+
+
 def test_touching_and_overlapping_start(tmp_path, capsys):
     """A starting configuration with a gap of 1e-8 and an overlap of 2 % of a radius: pairs
     of particles on a coarse grid (φ = 0.15), one pair per node, gaps 0.5 except those two."""
