@@ -12,9 +12,11 @@ Criteria (documented in docs/physics.md, "Stopping"):
 - overlap: the largest overlap exceeds `run.max_overlap` (in a): the contacts are too soft
   for the stress;
 - unstable: under stress control the shear rate changed sign in more than 10 of the last
-  100 steps while the strain moved on by more than 5 % of 100 disp_max over them (a packing
-  that rattles in place is left to the jamming test): the explicit time step is too long for
-  the stiffest contact mode. A flowing suspension's γ̇ keeps its sign;
+  100 steps while the strain moved on by more than 5 % of 100 disp_max over them, or swung
+  back and forth at an apparent viscosity σ Δt / Σ|Δγ| below 10 η0 (steps cut short by
+  landings make little net strain; a packing that rattles in place is left to the jamming
+  test): the explicit time step is too long for the stiffest contact mode. A flowing
+  suspension's γ̇ keeps its sign;
 - dt collapse: dt below `run.dt_min`.
 """
 from __future__ import annotations
@@ -29,6 +31,7 @@ from hpc_lfdem.parallel.reduce import allmax
 NOT_FINITE, OVERLAP = 1, 2          # bits of the local flag
 FLIP_WINDOW = 100
 MAX_FLIPS = 10
+SWING_VISCOSITY = 10.0     # η0: a flow whose γ̇ swings in sign this fast is no suspension's
 
 
 class Watch:
@@ -84,9 +87,14 @@ class Watch:
             flips = int(np.sum(s[1:] != s[:-1]))
             (g0, t0), (g1, t1) = self.recent[0], self.recent[-1]
             # a packing rattling in place (a jammed one: the jam window judges it) gains
-            # little strain; an unstable flow moves on at up to disp_max a step
+            # little strain; an unstable flow moves on at up to disp_max a step, or, when
+            # landings cut its steps (run.land_snapshots, land_every), swings back and forth
+            # faster than the solvent alone would flow, σ Δt < 10 η0 Σ|Δγ| (a jammed
+            # packing's swings: 100-700 η0 measured)
             moving = abs(g1 - g0) > 0.05 * FLIP_WINDOW * self.run.disp_max
-            if flips > MAX_FLIPS and moving:
+            path = float(np.abs(np.diff([g for g, _ in self.recent])).sum())
+            swinging = self.flow.stress * (t1 - t0) < SWING_VISCOSITY * path
+            if flips > MAX_FLIPS and (moving or swinging):
                 return "failed", (f"unstable: the shear rate changed sign in {flips} of the "
                                   f"last {FLIP_WINDOW} steps (step {sim.steps}, strain "
                                   f"{sim.strain:.6g}): the time step is too long for the "

@@ -17,6 +17,9 @@ from hpc_lfdem.preflight import InputError
 RESUME_SAFE = {"run.strain", "run.max_steps", "run.snapshot_every", "run.timeseries_every",
                "run.progress_every", "run.checkpoint_strain", "run.checkpoint_seconds",
                "particles.init_file"}
+# keys added since runs began to be written, with the value runs made before them had: a
+# checkpoint without one resumes as it ran
+LEGACY = {"run.land_snapshots": False}
 
 
 def add_parser(sub) -> None:
@@ -97,14 +100,15 @@ def _prepare_resume(args, comm):
         used, ck = checkpoint.latest(path)
     except checkpoint.CheckpointError as exc:
         raise InputError(f"--resume {path}: {exc}; start it again with --overwrite") from None
+    old = ck["scene"]
     if args.scene:
         sc = load_scene(args.scene, args.set)
     else:
-        sc = scene_mod.load(ck["scene_text"], args.set)
+        legacy = [f"{k}={str(v).lower()}" for k, v in LEGACY.items() if k not in old]
+        sc = scene_mod.load(ck["scene_text"], legacy + list(args.set or []))
     new = sc.flat()
-    old = ck["scene"]
-    changed = sorted(k for k in set(new) | set(old)
-                     if k not in RESUME_SAFE and _differs(new.get(k), old.get(k)))
+    changed = sorted(k for k in set(new) | set(old) if k not in RESUME_SAFE
+                     and _differs(new.get(k), old.get(k, LEGACY.get(k))))
     if changed:
         k = changed[0]
         raise InputError(f"--resume {path}: the scene differs from the checkpoint's in {k} "

@@ -113,9 +113,16 @@ class NoWriter:
         pass
 
 
+def landing(sim) -> bool:
+    """Whether steps land on output strains: the explicit scheme with run.land_snapshots or
+    run.land_every > 0 (the implicit scheme chooses dt inside its solve)."""
+    r = sim.scene.run
+    return r.scheme == "explicit" and (r.land_snapshots or r.land_every > 0)
+
+
 def _tol(sim) -> float:
     """How near an output strain counts as on it: LAND_TOL with landing steps, else exact."""
-    return LAND_TOL if sim.scene.run.land_every > 0 else 0.0
+    return LAND_TOL if landing(sim) else 0.0
 
 
 def done(sim) -> bool:
@@ -125,15 +132,18 @@ def done(sim) -> bool:
 
 
 def landing_strain(sim, loop: Loop) -> float | None:
-    """With run.land_every > 0, the output strain the next step must not pass (LF-DEM's
-    TimeKeeper: the nearer of the next multiple of land_every and the next snapshot; not the
-    end, so that a run extended past it takes the same steps); else None."""
-    r = sim.scene.run
-    if r.land_every <= 0:
+    """When steps land (landing), the output strain the next step must not pass (LF-DEM's
+    TimeKeeper: the nearer of the next snapshot and, with run.land_every > 0, the next
+    multiple of it; not the end, so that a run extended past it takes the same steps); else
+    None."""
+    if not landing(sim):
         return None
-    s = abs(sim.strain)
-    grid = (math.floor((s + LAND_TOL) / r.land_every) + 1) * r.land_every
-    return min(t for t in (grid, loop.next_snap) if t > s + LAND_TOL)
+    r, s = sim.scene.run, abs(sim.strain)
+    targets = [loop.next_snap]
+    if r.land_every > 0:
+        targets.append((math.floor((s + LAND_TOL) / r.land_every) + 1) * r.land_every)
+    ahead = [t for t in targets if t > s + LAND_TOL]
+    return min(ahead) if ahead else None
 
 
 def snapshot_due(sim, loop: Loop) -> bool:

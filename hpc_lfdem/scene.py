@@ -37,6 +37,8 @@ class Key:
     def allowed(self) -> str:
         if self.choices:
             return "one of " + ", ".join(repr(c) for c in self.choices)
+        if self.kind is bool:
+            return "true or false"
         lo = "-inf" if self.lo is None else repr(self.lo)
         hi = "inf" if self.hi is None else repr(self.hi)
         return f"{self.kind.__name__} in {'(' if self.lo_open or self.lo is None else '['}{lo}, " \
@@ -86,12 +88,18 @@ SCHEMA: dict[str, dict[str, Key]] = {
                           "(springs and repulsion at the step's end, stick on reversal, dt "
                           "from sliding contacts only): docs/physics.md"),
         "snapshot_every": Key(float, 0.1, 0.0, None, lo_open=True, doc="strain between snapshots"),
+        "land_snapshots": Key(bool, True,
+                              doc="explicit scheme: a step that would pass a snapshot strain is "
+                                  "shortened to end on it and followed by a step of length 0, "
+                                  "as LF-DEM's configuration output (the snapshots' sliding "
+                                  "share depends on it, docs/validation.md); the implicit "
+                                  "scheme never lands (it chooses dt inside its solve)"),
         "land_every": Key(float, 0.0, 0.0, None,
-                          doc="LF-DEM's output protocol (its time_interval_output_data): a step "
+                          doc="LF-DEM's data output (its time_interval_output_data): a step "
                               "that would pass a multiple of this strain, or a snapshot strain, "
                               "is shortened to end on it and followed by a step of length 0 "
                               "(the next dt then takes the slip at the current velocities); "
-                              "0: every step full length. docs/validation.md"),
+                              "0: the snapshots only (run.land_snapshots). docs/validation.md"),
         "timeseries_every": Key(int, 1, 1, None,
                                 doc="steps between time-series rows under rate control (stress "
                                     "control records every step); the steps in between skip "
@@ -216,7 +224,7 @@ def _check(block: str, key: str, spec: Key, value: Any) -> Any:
     where = f"{block}.{key}"
     if spec.kind is float and isinstance(value, int) and not isinstance(value, bool):
         value = float(value)
-    if not isinstance(value, spec.kind) or isinstance(value, bool):
+    if not isinstance(value, spec.kind) or (isinstance(value, bool) and spec.kind is not bool):
         raise SceneError(f"{where} = {value!r}: expected {spec.allowed()}")
     if spec.choices and value not in spec.choices:
         raise SceneError(f"{where} = {value!r}: expected {spec.allowed()}")

@@ -30,9 +30,9 @@ Rows:
   LF-DEM ends every output interval with a zero-length step that re-tests the Coulomb limit
   at unchanged positions; a spring it has just clipped then compares with the limit at
   round-off and is printed as non-sliding about 2 times in 3, so its 'printed' sliding share
-  and m_rig are biased (docs/validation.md). Ours prints the state of the last real step, so
-  for ours the two ways agree by construction, except with run.land_every (LF-DEM's output
-  protocol), where ours too prints the state after its step of length 0 and its re-test. Rows 'at-limit, printed 2' and 'printed 3,
+  and m_rig are biased (docs/validation.md). Ours prints the state of the last real step
+  (after a landing too: the step of length 0 keeps the landing step's states), so for ours
+  the two ways agree by construction. Rows 'at-limit, printed 2' and 'printed 3,
   off limit' count (over all frames) the contacts where the two ways disagree, and
   'at-limit shown as 3' is the share of the at-limit contacts printed sliding
   (LF-DEM: about 1/3; ours: 1).

@@ -69,15 +69,17 @@ def test_known_failures_are_named(case, tmp_path, capsys):
     assert word in err
 
 
-@pytest.mark.xfail(strict=True, reason="known gap (docs/physics.md, run.land_every): with "
-                   "landings a rattling run creeps by tiny steps and the guard gives no verdict")
-def test_rattling_with_landings_is_named(tmp_path, capsys):
-    """The rattling_step case with landings every 0.1 strain: as in LF-DEM a step is cut at
-    an output also when γ̇ goes back, so the strain creeps (0.33 in 3,000 steps, 2,750 sign
-    changes measured) and the guard, which asks the strain to move on, never fires."""
-    sets = EXPECTED["rattling_step"][0] + ["run.land_every=0.1"]
+@pytest.mark.parametrize("land_every", ["0.1", "0.002"])
+def test_rattling_with_landings_is_named(tmp_path, capsys, land_every):
+    """The rattling_step case with landings: as in LF-DEM a step is cut at an output also
+    when γ̇ goes back, so the strain creeps (0.33 in 3,000 steps, 2,750 sign changes, no
+    verdict before the guard counted cut steps) while the guard's strain test waits for it
+    to move on."""
+    sets = EXPECTED["rattling_step"][0] + [f"run.land_every={land_every}"]
     code, out = run_case(tmp_path, sets, steps=3000)
-    assert code == 3, capsys.readouterr().err
+    err = capsys.readouterr().err
+    assert code == 3, err
+    assert "unstable" in err and "run.disp_max" in err
 
 
 def test_touching_and_overlapping_start(tmp_path, capsys):

@@ -20,11 +20,13 @@ def run(tmp_path, *sets, name="g.h5"):
     return cli.main(args), out
 
 
-def test_shear_jamming_is_detected_and_recorded(tmp_path, capsys):
-    # φ = 0.86 far above jamming, σ = 1: the strain stops within a few hundred steps
+@pytest.mark.parametrize("land", [[], ["run.land_every=0.002"]], ids=["plain", "land_every"])
+def test_shear_jamming_is_detected_and_recorded(tmp_path, capsys, land):
+    # φ = 0.86 far above jamming, σ = 1: the strain stops within a few hundred steps (with
+    # landings too: the guard's count of cut steps must not call it unstable)
     code, out = run(tmp_path, "particles.N=100", "particles.phi=0.86", "flow.stress=1.0",
                     "contact.mu=100.0", "run.jam_window=200", "run.strain=5.0",
-                    "run.max_steps=20000")
+                    "run.max_steps=20000", *land)
     assert code == 0
     err = capsys.readouterr().err
     assert "jammed at strain" in err

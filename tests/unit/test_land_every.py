@@ -1,5 +1,5 @@
-"""run.land_every, LF-DEM's output protocol in the run loop: every multiple of land_every and
-every snapshot strain is landed on (a time-series row at that strain exactly), snapshots sit
+"""run.land_every and run.land_snapshots, LF-DEM's output protocol in the run loop: every
+multiple of land_every and every snapshot strain is landed on (a time-series row at that strain exactly), snapshots sit
 on their strains, and the scene refuses the protocol with the implicit scheme. Step by step
 against LF-DEM: tests/unit/test_lfdem_time_step.py."""
 from __future__ import annotations
@@ -33,11 +33,48 @@ def test_rows_and_snapshots_land_on_their_strains(tmp_path):
         assert np.min(np.abs(strain - s)) < 1e-15, s
     assert np.all(np.diff(strain) > 0) and strain[-1] == pytest.approx(0.02, abs=1e-15)
     assert np.max(np.abs(snaps - np.round(snaps / 0.003) * 0.003)[:-1]) < 1e-15
-    # and without the protocol a step ends on no multiple (the snapshots come after)
+
+
+def test_by_default_only_the_snapshots_land(tmp_path):
+    """run.land_snapshots (default): steps end on the snapshot strains (LF-DEM's configuration
+    output) and on no other multiple of 0.002; with it off, on none (the snapshots come after
+    the step that passes their strain); the implicit scheme never lands."""
+    only_grid = [s for s in np.arange(1, 11) * 0.002 if abs(s / 0.003 - round(s / 0.003)) > 1e-6]
+    snap_strains = np.arange(1, 7) * 0.003
     q = str(tmp_path / "q.h5")
     assert cli.main(["run", "-o", q, *BASE]) == 0
-    plain, _ = _read(q)
-    assert min(np.min(np.abs(plain - s)) for s in want) > 1e-9
+    strain, snaps = _read(q)
+    for s in snap_strains:
+        assert np.min(np.abs(strain - s)) < 1e-15, s
+    assert np.max(np.abs(snaps - np.round(snaps / 0.003) * 0.003)[:-1]) < 1e-15
+    assert min(np.min(np.abs(strain - s)) for s in only_grid) > 1e-9
+    for extra, name in ((["--set", "run.land_snapshots=false"], "off.h5"),
+                        (["--set", "run.scheme=implicit"], "implicit.h5")):
+        r = str(tmp_path / name)
+        assert cli.main(["run", "-o", r, *BASE, *extra]) == 0
+        strain, snaps = _read(r)
+        assert min(np.min(np.abs(strain - s)) for s in snap_strains) > 1e-9, name
+        assert min(np.min(np.abs(snaps - s)) for s in snap_strains[:-1]) > 1e-9, name
+
+
+def test_a_checkpoint_without_the_key_resumes_as_it_ran(tmp_path):
+    """A run file written before run.land_snapshots existed (its stored scene lacks the key)
+    resumes without landing on its snapshots, and the resume is not refused."""
+    p, q = str(tmp_path / "old.h5"), str(tmp_path / "ref.h5")
+    off = ["--set", "run.land_snapshots=false"]
+    assert cli.main(["run", "-o", q, *BASE, *off]) == 0
+    assert cli.main(["run", "-o", p, *BASE, *off, "--set", "run.strain=0.011"]) == 0
+    from hpc_lfdem.io import checkpoint
+    used, ck = checkpoint.latest(p)
+    assert "run.land_snapshots" in ck["scene"]
+    with h5py.File(used, "r+") as f:          # as an older version wrote it
+        del f.attrs["scene.run.land_snapshots"]
+        f.attrs["scene_text"] = "\n".join(x for x in str(f.attrs["scene_text"]).splitlines()
+                                          if not x.startswith("land_snapshots"))
+    used, ck = checkpoint.latest(p)
+    assert "run.land_snapshots" not in ck["scene"] and "land_snapshots" not in ck["scene_text"]
+    assert cli.main(["run", "--resume", p, "--quiet", "--set", "run.strain=0.02"]) == 0
+    assert np.array_equal(_read(p)[0], _read(q)[0])
 
 
 def test_midpoint_lands_without_a_second_try(tmp_path):
@@ -75,12 +112,14 @@ def test_a_run_extended_past_its_end_takes_the_same_steps(tmp_path):
     assert np.array_equal(sa, sb)
 
 
-def test_snapshot_states_are_the_landing_steps(tmp_path):
+@pytest.mark.parametrize("land", [["--set", "run.land_every=0.002"], []],
+                         ids=["land_every", "snapshots_only"])
+def test_snapshot_states_are_the_landing_steps(tmp_path, land):
     """The step of length 0 re-tests the Coulomb limit at round-off; the states kept are the
     landing step's, so a snapshot's sliding contacts are those at the limit (LF-DEM's int
     files print about 2 in 3 of them non-sliding). σ = 10: many contacts slide."""
     p = str(tmp_path / "s.h5")
-    assert cli.main(["run", "-o", p, *BASE, "--set", "run.land_every=0.002",
+    assert cli.main(["run", "-o", p, *BASE, *land,
                      "--set", "flow.stress=10", "--set", "particles.phi=0.78"]) == 0
     at_limit = printed = 0
     with h5py.File(p, "r") as f:

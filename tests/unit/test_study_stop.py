@@ -244,6 +244,12 @@ def test_a_point_out_of_time_is_stopped_cleanly(tmp_path, reference):
         assert f.attrs["status"] == "stopped"
         n = f["timeseries/strain"].shape[0]
         last = f["snapshots"][sorted(f["snapshots"])[-1]]
-        assert last.attrs["reason"] == "stop" and last.attrs["step"] == n
+        # "stop" unless the stop came right after a step landed on a snapshot strain
+        # (run.land_snapshots): then it is that regular snapshot (docs/format.md)
+        every = f["scene"].attrs["run.snapshot_every"]
+        k = last.attrs["strain"] / every
+        on_grid = abs(k - round(k)) < 1e-6
+        assert last.attrs["reason"] == ("" if on_grid else "stop"), (last.attrs["strain"], every)
+        assert last.attrs["step"] == n
     _, ck = checkpoint.latest(run_file(ws, p))
     assert ck["scalars"]["steps"] == n

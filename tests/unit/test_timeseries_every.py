@@ -18,7 +18,7 @@ EVERY, STEPS = 5, 40
 BASE = ["--quiet", "--set", "particles.N=100", "--set", "particles.phi=0.74",
         "--set", 'flow.mode="rate"', "--set", "run.disp_max=0.01",
         "--set", "run.snapshot_every=0.004", "--set", f"run.max_steps={STEPS}"]
-VARIANTS = {"explicit": [],
+VARIANTS = {"explicit": ["run.land_snapshots=false"],
             "midpoint_landing": ['run.integrator="midpoint"', "run.land_every=0.0025"],
             "implicit_step_limit": ['run.scheme="implicit"', 'contact.coulomb_limit="step"']}
 
