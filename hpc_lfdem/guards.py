@@ -13,7 +13,7 @@ Criteria (documented in docs/physics.md, "Stopping"):
   for the stress;
 - unstable: under stress control the shear rate changed sign in more than 10 of the last
   100 steps while the strain moved on by more than 5 % of 100 disp_max over them, or swung
-  back and forth at an apparent viscosity σ Δt / Σ|Δγ| below 10 η0 (steps cut short by
+  back and forth at an apparent viscosity max(σ, F0) Δt / Σ|Δγ| below 10 η0 (steps cut short by
   landings make little net strain; a packing that rattles in place is left to the jamming
   test): the explicit time step is too long for the stiffest contact mode. A flowing
   suspension's γ̇ keeps its sign;
@@ -39,6 +39,9 @@ class Watch:
 
     def __init__(self, scene):
         self.run, self.flow = scene.run, scene.flow
+        # the stress that drives a rattle: σ, or the repulsion's F0 (in the same unit) when
+        # it is larger (a jammed packing at σ = 0.1 rattles at F0's scale)
+        self.drive = max(self.flow.stress, scene.repulsion.F0 if scene.repulsion else 0.0)
         self.window = deque(maxlen=max(self.run.jam_window, 1) + 1)
         self.signs = deque(maxlen=FLIP_WINDOW + 1)
         self.recent = deque(maxlen=FLIP_WINDOW + 1)      # (strain, time) over the same steps
@@ -89,11 +92,12 @@ class Watch:
             # a packing rattling in place (a jammed one: the jam window judges it) gains
             # little strain; an unstable flow moves on at up to disp_max a step, or, when
             # landings cut its steps (run.land_snapshots, land_every), swings back and forth
-            # faster than the solvent alone would flow, σ Δt < 10 η0 Σ|Δγ| (a jammed
-            # packing's swings: 100-700 η0 measured)
+            # faster than the solvent alone would flow under the driving stress, Δt < 10 η0
+            # Σ|Δγ| / max(σ, F0) (a jammed packing's swings: 80-700 η0 measured at σ = 0.1,
+            # 1 and 100; a rattling flow's 1-5)
             moving = abs(g1 - g0) > 0.05 * FLIP_WINDOW * self.run.disp_max
             path = float(np.abs(np.diff([g for g, _ in self.recent])).sum())
-            swinging = self.flow.stress * (t1 - t0) < SWING_VISCOSITY * path
+            swinging = self.drive * (t1 - t0) < SWING_VISCOSITY * path
             if flips > MAX_FLIPS and (moving or swinging):
                 return "failed", (f"unstable: the shear rate changed sign in {flips} of the "
                                   f"last {FLIP_WINDOW} steps (step {sim.steps}, strain "

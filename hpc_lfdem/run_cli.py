@@ -13,7 +13,8 @@ from hpc_lfdem import run_control
 from hpc_lfdem import scene as scene_mod
 from hpc_lfdem.preflight import InputError
 
-# Keys a resume may change: they steer the run loop and the output, not the physics.
+# Keys a resume may change: they steer the run loop and the output, not the physics (the
+# snapshot interval moves the landings, run.land_snapshots, which leave the statistics alone).
 RESUME_SAFE = {"run.strain", "run.max_steps", "run.snapshot_every", "run.timeseries_every",
                "run.progress_every", "run.checkpoint_strain", "run.checkpoint_seconds",
                "particles.init_file"}
@@ -101,18 +102,16 @@ def _prepare_resume(args, comm):
     except checkpoint.CheckpointError as exc:
         raise InputError(f"--resume {path}: {exc}; start it again with --overwrite") from None
     old = ck["scene"]
-    if args.scene:
-        sc = load_scene(args.scene, args.set)
-    else:
-        legacy = [f"{k}={str(v).lower()}" for k, v in LEGACY.items() if k not in old]
-        sc = scene_mod.load(ck["scene_text"], legacy + list(args.set or []))
+    legacy = [f"{k}={str(v).lower()}" for k, v in LEGACY.items() if k not in old]
+    sets = legacy + list(args.set or [])
+    sc = load_scene(args.scene, sets) if args.scene else scene_mod.load(ck["scene_text"], sets)
     new = sc.flat()
     changed = sorted(k for k in set(new) | set(old) if k not in RESUME_SAFE
                      and _differs(new.get(k), old.get(k, LEGACY.get(k))))
     if changed:
         k = changed[0]
         raise InputError(f"--resume {path}: the scene differs from the checkpoint's in {k} "
-                         f"({old.get(k, 'absent')!r} -> {new.get(k, 'absent')!r}"
+                         f"({old.get(k, LEGACY.get(k, 'absent'))!r} -> {new.get(k, 'absent')!r}"
                          + (f", and {len(changed) - 1} more" if len(changed) > 1 else "")
                          + "); a resume may change only " + ", ".join(sorted(RESUME_SAFE)))
     preflight.check_ranks(sc, comm.size)
@@ -223,7 +222,9 @@ def _main(args: argparse.Namespace, stop) -> int:
 def _nothing_left(sc, ck) -> bool:
     s = ck["scalars"]
     r = sc.run
-    return abs(s["strain"]) >= r.strain or (r.max_steps > 0 and s["steps"] >= r.max_steps)
+    # as run_control.done: a run that lands ends within LAND_TOL of its strain
+    return (abs(s["strain"]) >= r.strain - run_control.end_tol(sc)
+            or (r.max_steps > 0 and s["steps"] >= r.max_steps))
 
 
 def _abandon_on_exit() -> None:

@@ -113,16 +113,21 @@ class NoWriter:
         pass
 
 
-def landing(sim) -> bool:
+def lands(scene) -> bool:
     """Whether steps land on output strains: the explicit scheme with run.land_snapshots or
     run.land_every > 0 (the implicit scheme chooses dt inside its solve)."""
-    r = sim.scene.run
+    r = scene.run
     return r.scheme == "explicit" and (r.land_snapshots or r.land_every > 0)
 
 
+def end_tol(scene) -> float:
+    """How near an output or the end strain counts as on it: LAND_TOL with landing steps,
+    else exact."""
+    return LAND_TOL if lands(scene) else 0.0
+
+
 def _tol(sim) -> float:
-    """How near an output strain counts as on it: LAND_TOL with landing steps, else exact."""
-    return LAND_TOL if landing(sim) else 0.0
+    return end_tol(sim.scene)
 
 
 def done(sim) -> bool:
@@ -132,11 +137,11 @@ def done(sim) -> bool:
 
 
 def landing_strain(sim, loop: Loop) -> float | None:
-    """When steps land (landing), the output strain the next step must not pass (LF-DEM's
+    """When steps land (lands), the output strain the next step must not pass (LF-DEM's
     TimeKeeper: the nearer of the next snapshot and, with run.land_every > 0, the next
     multiple of it; not the end, so that a run extended past it takes the same steps); else
     None."""
-    if not landing(sim):
+    if not lands(sim.scene):
         return None
     r, s = sim.scene.run, abs(sim.strain)
     targets = [loop.next_snap]

@@ -437,21 +437,24 @@ class Simulation:
         self.dt = dt
         self.scheme.finish(self, use, memo)
         self.steps += 1
-        self._maybe_rebuild()
         if landing:
             # on the output strain itself, not a rounding away from it. Midpoint: the strain
             # then differs from Σ γ̇ dt by the corrector's change of γ̇ within the step (O(dt²);
-            # LF-DEM's predictor-corrector moves the strain and the box with the predictor's)
+            # LF-DEM's predictor-corrector moves the strain and the box with the predictor's).
+            # Set before the rebuild test, so the step of length 0 does not rebuild.
             self.strain = math.copysign(strain_end, self.strain)
+        self._maybe_rebuild()
+        if landing:
             # The step of length 0 re-tests the Coulomb limit where the landing step has
             # just clipped springs to it: a round-off comparison, which LF-DEM's int files
             # show as about 2 in 3 sliding contacts printed non-sliding. The states do not
             # enter the explicit scheme's forces or dt, so the landing step's are kept and
             # the snapshots show which contacts are at the limit.
-            kept = self.state.copy()
+            kept, rebuilds = self.state.copy(), self.rebuilds
             with self._stresses_unused():
                 self._step(0.0, None)
-            self.state[:] = kept
+            if self.rebuilds == rebuilds:      # (a rebuild would have reordered the pairs)
+                self.state[:] = kept
             self.dt, self.steps = dt, self.steps - 1
         return use
 

@@ -20,11 +20,14 @@ def run(tmp_path, *sets, name="g.h5"):
     return cli.main(args), out
 
 
-@pytest.mark.parametrize("land", [[], ["run.land_every=0.002"]], ids=["plain", "land_every"])
-def test_shear_jamming_is_detected_and_recorded(tmp_path, capsys, land):
-    # φ = 0.86 far above jamming, σ = 1: the strain stops within a few hundred steps (with
-    # landings too: the guard's count of cut steps must not call it unstable)
-    code, out = run(tmp_path, "particles.N=100", "particles.phi=0.86", "flow.stress=1.0",
+@pytest.mark.parametrize("land,stress", [([], 1.0), (["run.land_every=0.002"], 1.0),
+                                         ([], 0.1), ([], 100.0)],
+                         ids=["plain", "land_every", "sigma_0.1", "sigma_100"])
+def test_shear_jamming_is_detected_and_recorded(tmp_path, capsys, land, stress):
+    # φ = 0.86 far above jamming: the strain stops within a few hundred steps (with landings,
+    # default on, the packing's rattle must not be called unstable; at σ = 0.1 the rattle
+    # has the repulsion's scale)
+    code, out = run(tmp_path, "particles.N=100", "particles.phi=0.86", f"flow.stress={stress}",
                     "contact.mu=100.0", "run.jam_window=200", "run.strain=5.0",
                     "run.max_steps=20000", *land)
     assert code == 0
@@ -38,7 +41,7 @@ def test_shear_jamming_is_detected_and_recorded(tmp_path, capsys, land):
         assert n < 20000                          # stopped long before max_steps
         # the criterion itself, from the file: over the last 200 steps σ Δt/Δγ > 1e6
         t = f["timeseries/time"][...]
-        assert abs(strain[-1] - strain[-201]) * 1e6 < 1.0 * (t[-1] - t[-201])
+        assert abs(strain[-1] - strain[-201]) * 1e6 < stress * (t[-1] - t[-201])
         assert f["snapshots"][sorted(f["snapshots"])[-1]].attrs["strain"] == strain[-1]
 
 

@@ -130,3 +130,17 @@ def test_snapshot_states_are_the_landing_steps(tmp_path, land):
             at_limit += int(np.sum(lim))
             printed += int(np.sum(st == 3))
     assert at_limit > 20 and printed == at_limit
+
+
+def test_a_finished_run_that_landed_on_its_end_has_nothing_left(tmp_path, capsys):
+    """next_snap grows by repeated addition (0.1 ten times is 0.9999999999999999): a run to
+    strain 1 lands there and is finished; a plain --resume does nothing, writes nothing."""
+    p = str(tmp_path / "e.h5")
+    args = ["--quiet", "--set", "particles.N=60", "--set", "particles.phi=0.74",
+            "--set", "run.snapshot_every=0.01", "--set", "run.strain=0.1"]
+    assert cli.main(["run", "-o", p, *args]) == 0
+    strain, snaps = _read(p)
+    assert abs(strain[-1] - 0.1) < 1e-8
+    assert cli.main(["run", "--resume", p, "--quiet"]) == 0
+    assert "nothing to do" in capsys.readouterr().err
+    assert np.array_equal(_read(p)[1], snaps)

@@ -156,6 +156,20 @@ def test_sigint_during_setup_stops_before_the_first_step_and_resumes(tmp_path):
 def test_sigusr1_to_mpirun_during_setup_two_ranks(tmp_path):
     out = tmp_path / "run.h5"
     proc = start(out, launcher=("mpirun", "-n", "2", "--oversubscribe"))
-    signal_in_setup(proc, out, signal.SIGUSR1,
-                    ranks=lambda: [c for c in children(proc.pid)
-                                   if "hpc_lfdem" in open(f"/proc/{c}/cmdline").read()])
+    signal_in_setup(proc, out, signal.SIGUSR1, ranks=lambda: ranks_of(proc.pid, 2))
+
+
+def ranks_of(pid, n):
+    """The n rank processes of mpirun `pid`, once each runs Python (between fork and exec a
+    child still has mpirun's command line and its handlers, which catch the stop signals:
+    taking it for a rank raced), else []."""
+    found = []
+    for c in children(pid):
+        try:
+            exe = os.readlink(f"/proc/{c}/exe")
+            cmd = open(f"/proc/{c}/cmdline").read()
+        except OSError:
+            continue
+        if "python" in os.path.basename(exe) and "hpc_lfdem" in cmd:
+            found.append(c)
+    return found if len(found) == n else []
