@@ -126,13 +126,9 @@ def end_tol(scene) -> float:
     return LAND_TOL if lands(scene) else 0.0
 
 
-def _tol(sim) -> float:
-    return end_tol(sim.scene)
-
-
 def done(sim) -> bool:
     r = sim.scene.run
-    return (abs(sim.strain) >= r.strain - _tol(sim)
+    return (abs(sim.strain) >= r.strain - end_tol(sim.scene)
             or (r.max_steps > 0 and sim.steps >= r.max_steps))
 
 
@@ -152,7 +148,7 @@ def landing_strain(sim, loop: Loop) -> float | None:
 
 
 def snapshot_due(sim, loop: Loop) -> bool:
-    return abs(sim.strain) >= loop.next_snap - _tol(sim)
+    return abs(sim.strain) >= loop.next_snap - end_tol(sim.scene)
 
 
 def run(sim, writer, loop: Loop, stop: StopSignals, quiet: bool = False) -> str:
