@@ -140,17 +140,26 @@ def _read_resume(path, scene_path, overrides, output, comm):
     return scene_mod.load(text), ck
 
 
+class NothingToDo(InputError):
+    """The run file is finished or jammed at its strain and max_steps: nothing to resume."""
+
+
 def resume(path: str, overrides=(), comm=None):
     """`hpc-lfdem run --resume PATH --set ...` from Python: (simulation, RunWriter) that
     continue the run file from its last checkpoint, after the same checks (InputError on
     every rank: no checkpoint, a scene key changed outside RESUME_SAFE, ...); then
-    `sim.run(writers=[writer])` goes on bit for bit as the uninterrupted run. Collective."""
+    `sim.run(writers=[writer])` goes on bit for bit as the uninterrupted run. A run already
+    finished or jammed at its targets raises NothingToDo (an InputError) and its file is
+    left as it is: raise run.strain or run.max_steps in `overrides`. Collective."""
     from mpi4py import MPI
 
     from hpc_lfdem.io.runfile import RunWriter
     from hpc_lfdem.simulation import Simulation
     comm = comm or MPI.COMM_WORLD
     sc, ck = _read_resume(path, None, overrides, None, comm)
+    done = _nothing_to_do(path, sc, ck)
+    if done:
+        raise NothingToDo(done)
     sim = Simulation.from_checkpoint(ck, sc, comm)
     return sim, RunWriter(path, sim, overwrite=True, resume=ck["run"])
 
@@ -195,13 +204,10 @@ def _main(args: argparse.Namespace, stop) -> int:
         if comm.rank == 0:
             print(f"hpc-lfdem run: error: {exc}", file=sys.stderr)
         return run_control.EXIT_INPUT
-    if args.resume and ck["run"].get("outcome") in ("finished", "jammed") \
-            and _nothing_left(sc, ck):
+    done = _nothing_to_do(out, sc, ck) if args.resume else ""
+    if done:
         if comm.rank == 0:
-            print(f"hpc-lfdem run: {out} is {ck['run']['outcome']} (strain "
-                  f"{ck['scalars']['strain']:.4f}, step {int(ck['scalars']['steps'])}); "
-                  "nothing to do (raise run.strain or run.max_steps with --set)",
-                  file=sys.stderr)
+            print(f"hpc-lfdem run: {done}", file=sys.stderr)
         return run_control.EXIT_OK
     from hpc_lfdem.io.runfile import RunWriter, WriteError
     from hpc_lfdem.simulation import Simulation
@@ -252,13 +258,21 @@ def _main(args: argparse.Namespace, stop) -> int:
     return run_control.EXIT_OK
 
 
-def _nothing_left(sc, ck) -> bool:
+def _nothing_to_do(path: str, sc, ck) -> str:
+    """Why a resume has nothing to do ('' when it has): the run ended finished or jammed and
+    its strain or max_steps target is reached (a resume would only repeat its last
+    snapshot)."""
     from hpc_lfdem import run_control
     s = ck["scalars"]
     r = sc.run
+    outcome = ck["run"].get("outcome")
     # as run_control.done: a run that lands ends within LAND_TOL of its strain
-    return (abs(s["strain"]) >= r.strain - run_control.end_tol(sc)
-            or (r.max_steps > 0 and s["steps"] >= r.max_steps))
+    if outcome in ("finished", "jammed") and (
+            abs(s["strain"]) >= r.strain - run_control.end_tol(sc)
+            or (r.max_steps > 0 and s["steps"] >= r.max_steps)):
+        return (f"{path} is {outcome} (strain {s['strain']:.4f}, step {int(s['steps'])}); "
+                "nothing to do (raise run.strain or run.max_steps with --set)")
+    return ""
 
 
 def _abandon_on_exit() -> None:

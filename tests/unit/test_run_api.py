@@ -104,3 +104,23 @@ def test_run_uses_the_callers_stop_signals():
     assert sim.run() == "finished" and sim.steps == 3
     assert run_control.StopSignals.active is None
     assert signal.getsignal(signal.SIGUSR1) is before
+
+
+def test_resume_of_a_finished_run_from_python_has_nothing_to_do(tmp_path):
+    """As `run --resume` on a finished run: NothingToDo, and the file is left as it was (a
+    resume would have added a second 'end' snapshot)."""
+    import pytest
+    path = str(tmp_path / "done.h5")
+    sim = new("run.max_steps=30")
+    writer = RunWriter(path, sim, overwrite=True)
+    assert sim.run(writers=[writer]) == "finished"
+    writer.close()
+    before = read(path)
+    with pytest.raises(run_cli.NothingToDo, match="finished .*nothing to do"):
+        run_cli.resume(path, comm=MPI.COMM_SELF)
+    after = read(path)
+    assert after[1] == before[1]
+    assert all(np.array_equal(after[0][k], before[0][k]) for k in before[0])
+    sim, writer = run_cli.resume(path, ["run.max_steps=40"], comm=MPI.COMM_SELF)
+    assert sim.run(writers=[writer]) == "finished" and sim.steps == 40
+    writer.close()
