@@ -221,26 +221,32 @@ def capped(prog: dict, settings: dict) -> bool:
 def point_status(workdir: str, p: Point, settings: dict) -> str:
     """new, unfinished (a run file short of its strain), simulated (needs rigidity),
     finished, jammed, capped (short of its strain at max_steps: module doc), failed."""
+    return point_progress(workdir, p, settings)[0]
+
+
+def point_progress(workdir: str, p: Point, settings: dict) -> tuple[str, dict]:
+    """(point_status, run_progress of its run file: {} when not read)."""
     d = point_dir(workdir, p)
     state = _read_state(d).get("status")
     if state in ("finished", "jammed"):
-        return state
+        return state, {}
     path = os.path.join(d, "run.h5")
     if not os.path.exists(path):
-        return "failed" if state == "failed" else "new"
+        return ("failed" if state == "failed" else "new"), {}
     prog = run_progress(path)
     if not prog:
-        return "failed" if state == "failed" else "unfinished"
+        return ("failed" if state == "failed" else "unfinished"), prog
     if prog["status"] == "jammed":
-        return "jammed"
+        return "jammed", prog
     target = settings["transient"] + settings["sample"]
     if prog["strain"] >= target * (1 - 1e-6):
-        return "finished" if prog["rigidity"] else "simulated"
+        return ("finished" if prog["rigidity"] else "simulated"), prog
     if state == "failed":
-        return "failed"
+        return "failed", prog
     if capped(prog, settings):           # re-judged from the file: max_steps may have grown
-        return "jammed" if prog["eta_tail"] > float(settings["jammed_viscosity"]) else "capped"
-    return "unfinished"
+        return ("jammed" if prog["eta_tail"] > float(settings["jammed_viscosity"])
+                else "capped"), prog
+    return "unfinished", prog
 
 
 # ---------------------------------------------------------------- running
@@ -446,11 +452,9 @@ def status_table(workdir: str) -> list[tuple[str, str, float]]:
     settings, points = open_workspace(workdir)
     out = []
     for p in points:
-        s = point_status(workdir, p, settings)
-        path = os.path.join(point_dir(workdir, p), "run.h5")
-        reached = run_progress(path).get("strain", 0.0) if s in ("unfinished", "capped") \
-            else 0.0
-        out.append((p.name, s, reached))
+        s, prog = point_progress(workdir, p, settings)
+        out.append((p.name, s, prog.get("strain", 0.0) if s in ("unfinished", "capped")
+                    else 0.0))
     return out
 
 

@@ -145,10 +145,20 @@ def _field_collapses(curves, phi_c) -> list:
             continue
         cs = [c for c, k in zip(cs, keep) if k]
         data = [d for d, k in zip(data, keep) if k]
-        for d in data:
-            for k in ("m_err", "chi_err"):
-                bad = ~np.isfinite(d[k]) | (d[k] <= 0)
-                d[k][bad] = np.nanmedian(d[k][~bad])
+        # a point without positive errors (no rigid particle in any snapshot, or one seed
+        # with too few snapshots) has no weight to give: left out, and said so
+        dropped = 0
+        for j, d in enumerate(data):
+            ok = np.all([np.isfinite(d[k]) & (d[k] > 0) for k in ("m_err", "chi_err")], axis=0)
+            dropped += int(np.sum(~ok))
+            data[j] = {k: v[ok] for k, v in d.items()}
+        keep = [d["phi"].size >= 3 for d in data]
+        cs = [c for c, k in zip(cs, keep) if k]
+        data = [d for d, k in zip(data, keep) if k]
+        if len(data) < 2:
+            out.append(_note("field_collapse", g, "fewer than 2 μ with 3 points of positive "
+                             "f_rig and χ_rig errors"))
+            continue
         # the start: the reference curve's χ peak, else the middle of its grid (the
         # collapse fits φ_c itself)
         pc0 = phi_c.get((n, s, cs[0][0]), (float(np.median(data[0]["phi"])), 0))[0]
@@ -157,6 +167,9 @@ def _field_collapses(curves, phi_c) -> list:
             fc = F.field_collapse(data, p0=[pc0, 0.3, 1.0] + [-1.0] * (len(data) - 1),
                                   n_boot=16)
             fc.extra["mu"] = [c[0] for c in cs]
+            if dropped:
+                fc.extra["note"] = (f"{dropped} points without positive f_rig and χ_rig "
+                                    "errors left out")
             out.append(_tag(fc, g))
         except FIT_ERRORS as exc:
             out.append(_note("field_collapse", g, str(exc)))

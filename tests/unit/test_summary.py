@@ -67,6 +67,24 @@ def test_fit_all_recovers_the_field_collapse_and_wyart_cates():
     assert wc.params["phi_J_mu"] <= wc.params["phi_J_0"]
 
 
+def test_field_collapse_leaves_out_points_without_errors():
+    """A point with zero errors (no rigid particle in any snapshot) gives the collapse no
+    weight: it is left out and the fit says so, and the collapse still finds the truth (it
+    used to get the median error instead)."""
+    rows, results = synthetic.study_rows(np.random.default_rng(0))
+    field = [r for r in rows if r["N"] == 1000 and r["stress"] == synthetic.FIELD_STRESS]
+    lowest = min(field, key=lambda r: (r["mu"], r["phi"]))
+    lowest.update(f_rig=0.0, f_rig_err=0.0, chi_rig=0.0, chi_rig_err=0.0)
+    fits = summary.fit_all(rows, results)
+    fc = [f for f in fits if f.name == "field_collapse"
+          and f.extra["group"] == f"N=1000 sigma={synthetic.FIELD_STRESS:g}"]
+    assert len(fc) == 1 and fc[0].extra["note"].startswith("1 points")
+    n_before = _by("field_collapse", f"N=1000 sigma={synthetic.FIELD_STRESS:g}").n
+    assert fc[0].n == n_before - 2          # one point each of m and χ
+    for k, v in synthetic.FIELD_TRUTH.items():
+        assert fc[0].covers(k, v, k=K), (k, fc[0].params[k], fc[0].errors[k], v)
+
+
 def test_fit_all_without_a_peak_gives_no_phi_c(tmp_path):
     """χ rising to the grid's edge (σ = 2, 10) and χ all zero (σ = 0.5, no rigid cluster):
     no φ_c, and β, γ, Δ, τ say why instead of using one."""
