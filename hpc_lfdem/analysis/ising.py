@@ -1,6 +1,9 @@
-"""2D Ising model (square lattice, periodic, J = 1, k_B = 1) by Wolff cluster Monte Carlo:
-a system with known exponents (β = 1/8, γ = 7/4, ν = 1, T_c = 2/ln(1 + √2)) on which the
-collapse code of fits.py is checked."""
+"""2D Ising model (square lattice, periodic, J = 1, k_B = 1) by Wolff cluster Monte Carlo, in
+a field H or none: a system with known exponents (β = 1/8, γ = 7/4, ν = 1, Δ = β + γ = 15/8,
+T_c = 2/ln(1 + √2)) on which the collapse code of fits.py is checked. In a field the cluster,
+grown as without one, is flipped with the Metropolis probability of its field energy,
+min(1, exp(−2 H s n / T)) for n spins of sign s (detailed balance holds: the bond part is
+Wolff's; checked against exact enumeration in tests/unit/test_fits.py)."""
 from __future__ import annotations
 
 import math
@@ -13,12 +16,13 @@ BETA, GAMMA, NU = 0.125, 1.75, 1.0
 
 
 @numba.njit(cache=True)
-def _wolff(spins, temperature, n_therm, n_meas, seed):
+def _wolff(spins, temperature, field, n_therm, n_meas, seed):
     np.random.seed(seed)
     L = spins.shape[0]
     n = L * L
     p_add = 1.0 - math.exp(-2.0 / temperature)
     stack = np.empty(n, np.int64)
+    members = np.empty(n, np.int64)
     m = np.empty(n_meas)
     flat = spins.ravel()
     total = 0
@@ -29,6 +33,7 @@ def _wolff(spins, temperature, n_therm, n_meas, seed):
         sign = flat[s0]
         flat[s0] = -sign
         stack[0] = s0
+        members[0] = s0
         top = 1
         size = 1
         while top > 0:
@@ -48,30 +53,40 @@ def _wolff(spins, temperature, n_therm, n_meas, seed):
                     flat[nb] = -sign
                     stack[top] = nb
                     top += 1
+                    members[size] = nb
                     size += 1
-        total -= 2 * sign * size
+        # without a field dE = 0 and no number is drawn: the stream of the plain algorithm
+        d_energy = 2.0 * field * sign * size
+        if d_energy > 0.0 and np.random.random() >= math.exp(-d_energy / temperature):
+            for k in range(size):
+                flat[members[k]] = sign
+        else:
+            total -= 2 * sign * size
         if it >= n_therm:
-            m[it - n_therm] = abs(total) / n
+            m[it - n_therm] = total / n
     return m
 
 
 def magnetisation_series(L: int, temperature: float, n_meas: int, n_therm: int = 1000,
-                         seed: int = 0) -> np.ndarray:
-    """|M|/N after each of n_meas Wolff cluster flips (after n_therm flips from all up):
-    (n_meas,) float64."""
+                         seed: int = 0, field: float = 0.0) -> np.ndarray:
+    """After each of n_meas Wolff cluster moves (after n_therm from all up): |M|/N without
+    a field, M/N in one (its sign is then the field's): (n_meas,) float64."""
     spins = np.ones((L, L), np.int64)
-    return _wolff(spins, float(temperature), int(n_therm), int(n_meas), int(seed))
+    m = _wolff(spins, float(temperature), float(field), int(n_therm), int(n_meas), int(seed))
+    return np.abs(m) if field == 0.0 else m
 
 
-def measure(L: int, temperatures, n_meas: int, seed: int = 0, connected: bool = True) -> dict:
+def measure(L: int, temperatures, n_meas: int, seed: int = 0, connected: bool = True,
+            field: float = 0.0) -> dict:
     """m = ⟨|M|/N⟩ and χ = N (⟨m²⟩ − ⟨|m|⟩²)/T (connected; else N ⟨m²⟩/T) at each
     temperature, with errors (statistics.mean_error, variance_error) and the correlation of
     the m and χ estimates (statistics.correlation_of_means: they come from one series; about
-    0.99 for the non-connected χ). Returns dict L, T, m, m_err, chi, chi_err, m_chi_corr."""
+    0.99 for the non-connected χ). In a field H, m = ⟨M/N⟩. Returns dict L, T, H, m, m_err,
+    chi, chi_err, m_chi_corr."""
     from hpc_lfdem.analysis import statistics as st
     out = {k: [] for k in ("m", "m_err", "chi", "chi_err", "m_chi_corr")}
     for k, t in enumerate(temperatures):
-        s = magnetisation_series(L, t, n_meas, seed=seed * 1000 + k + 1)
+        s = magnetisation_series(L, t, n_meas, seed=seed * 1000 + k + 1, field=field)
         e = st.mean_error(s)
         v = st.variance_error(s) if connected else st.mean_error(s**2)
         out["m"].append(e.value)
@@ -81,5 +96,5 @@ def measure(L: int, temperatures, n_meas: int, seed: int = 0, connected: bool = 
         out["m_chi_corr"].append(st.correlation_of_means(
             s, (s - s.mean())**2 if connected else s**2))
     res = {k: np.array(v) for k, v in out.items()}
-    res.update(L=L, T=np.asarray(temperatures, float))
+    res.update(L=L, T=np.asarray(temperatures, float), H=float(field))
     return res

@@ -1,0 +1,44 @@
+"""The Wolff Monte Carlo of analysis/ising.py, in a field and without, against exact
+enumeration of the 4 × 4 periodic lattice (65,536 states): ⟨M/N⟩ (⟨|M|/N⟩ without a field)
+and N var(M/N), within 4 of their autocorrelation-aware errors."""
+import itertools
+
+import numpy as np
+import pytest
+
+from hpc_lfdem.analysis import ising, statistics
+
+L = 4
+
+
+def _exact(temperature, field):
+    """(⟨m⟩, N var m) by enumeration; m = M/N, or |M|/N without a field."""
+    n = L * L
+    states = ((np.arange(2**n)[:, None] >> np.arange(n)) & 1) * 2 - 1     # (2^n, n)
+    grid = states.reshape(-1, L, L)
+    bonds = (grid * np.roll(grid, 1, axis=1)).sum(axis=(1, 2)) + \
+        (grid * np.roll(grid, 1, axis=2)).sum(axis=(1, 2))
+    mag = states.sum(axis=1)
+    energy = -bonds - field * mag
+    w = np.exp(-(energy - energy.min()) / temperature)
+    w /= w.sum()
+    m = mag / n if field else np.abs(mag) / n
+    mean = float(w @ m)
+    return mean, n * float(w @ (m - mean) ** 2)
+
+
+@pytest.mark.parametrize("temperature,field", [(2.5, 0.1), (2.0, -0.05), (3.0, 0.3),
+                                               (2.3, 0.0)])
+def test_wolff_matches_exact_enumeration(temperature, field):
+    s = ising.magnetisation_series(L, temperature, 200_000, seed=7, field=field)
+    mean, var = _exact(temperature, field)
+    e = statistics.mean_error(s)
+    v = statistics.variance_error(s)
+    assert abs(e.value - mean) < 4 * e.error, (e.value, e.error, mean)
+    assert abs(L * L * v.value - var) < 4 * L * L * v.error, (L * L * v.value, var)
+    # the field's sign and size are seen (the test cannot pass on the field-free kernel)
+    if field:
+        assert np.sign(mean) == np.sign(field)
+        free = _exact(temperature, 0.0)[0]
+        assert abs(mean - free) > 8 * e.error or abs(var - _exact(temperature, 0.0)[1]) > \
+            8 * L * L * v.error
