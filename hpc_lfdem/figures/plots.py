@@ -302,23 +302,51 @@ def field_collapse(curves, fit, outdir) -> list[str]:
     return save(fig, outdir, "field_collapse")
 
 
-def finite_size(n, phi_c, err, fit, outdir) -> list[str]:
-    """φ_c(N) against N^{−1/(2ν)} with the extrapolation line (fit: phi_c_inf, a, nu)."""
-    fig, axes = figure(COLUMN, 0.75)
+def finite_size(curves, phi_c, fit, outdir, title="") -> list[str]:
+    """(a) χ_rig(φ) of each size (curves: N -> rows of one (σ, μ), at least two sizes) with
+    its peak's φ_c where the analysis found one; (b) φ_c(N) against N^{−1/(2ν)} with the
+    extrapolation line (fit: phi_c_inf, a, nu), or, with fewer than two φ_c, what is
+    missing: the figure shows the data the extrapolation would need."""
+    fig, axes = figure(DOUBLE, 0.38, ncols=2)
     ax = axes[0][0]
+    sizes = sorted(curves)
+    cmap = _cmap(len(sizes))
+    for k, n in enumerate(sizes):
+        c = curves[n]
+        ax.errorbar([r["phi"] for r in c], [r["chi_rig"] for r in c],
+                    yerr=_e([r["chi_rig_err"] for r in c]), marker="o", ms=3, capsize=1.5,
+                    color=cmap(k), label=f"N = {n:g}")
+        if n in phi_c:
+            ax.axvline(phi_c[n][0], color=cmap(k), ls=":", lw=0.8)
+    ax.set_xlabel(r"$\phi$ (area fraction)")
+    ax.set_ylabel(CHI_RIG)
+    ax.set_title(title)
+    ax.legend(frameon=False)
+    ax = axes[0][1]
     nu = fit.get("nu", 4 / 3) if fit else 4 / 3
-    u = np.asarray(n, float) ** (-1 / (2 * nu))
-    ax.errorbar(u, phi_c, yerr=_e(err), marker="o", ls="", capsize=1.5,
-                label=r"$\chi_{\rm rig}$ peak")
-    if fit and "phi_c_inf" in fit:
-        uu = np.linspace(0, u.max() * 1.05, 50)
+    found = sorted(n for n in sizes if n in phi_c)
+    ax.set_xlabel(rf"$N^{{-1/(2\nu)}}$, $\nu$ = {nu:.3g}")
+    ax.set_ylabel(r"$\phi_c(N)$ ($\chi_{\rm rig}$ peak)")
+    ax.set_xlim(0, max(n ** (-1 / (2 * nu)) for n in sizes) * 1.2)
+    if found:
+        u = np.asarray(found, float) ** (-1 / (2 * nu))
+        pc = [phi_c[n][0] for n in found]
+        ax.errorbar(u, pc, yerr=_e([phi_c[n][1] for n in found]), marker="o", ls="",
+                    capsize=1.5, color="k")
+        for ui, ni, pi in zip(u, found, pc):       # the sizes written at their points
+            ax.annotate(f"N={ni:g}", (ui, pi), textcoords="offset points", xytext=(3, 3),
+                        fontsize=6)
+    if fit and "phi_c_inf" in fit and found:
+        uu = np.linspace(0, max(n ** (-1 / (2 * nu)) for n in found) * 1.05, 50)
         ax.plot(uu, fit["phi_c_inf"] + fit["a"] * uu, "k-",
                 label=rf"$\phi_c^\infty$ = {fit['phi_c_inf']:.4f}")
-    ax.set_xlabel(rf"$N^{{-1/(2\nu)}}$, $\nu$ = {nu:.3g}")
-    ax.set_ylabel(r"$\phi_c(N)$")
-    ax.set_xlim(left=0)
-    for ui, ni, pi in zip(u, n, phi_c):           # the sizes written at their points
-        ax.annotate(f"N={ni:g}", (ui, pi), textcoords="offset points", xytext=(3, 3),
-                    fontsize=6)
-    ax.legend(frameon=False)
+        ax.legend(frameon=False)
+    if not found:                               # the φ range where a φ_c would lie
+        ax.set_ylim(min(r["phi"] for c in curves.values() for r in c),
+                    max(r["phi"] for c in curves.values() for r in c))
+    if len(found) < 2:
+        missing = [f"{n:g}" for n in sizes if n not in phi_c]
+        ax.text(0.5, 0.5, "no significant χ_rig peak at N = " + ", ".join(missing) +
+                "\n(no φ_c(N) extrapolation)", transform=ax.transAxes, ha="center",
+                va="center", fontsize=7)
     return save(fig, outdir, "finite_size")

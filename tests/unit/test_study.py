@@ -253,8 +253,9 @@ def test_every_study_file_makes_valid_points(path, tmp_path):
 def test_demo_study_end_to_end(tmp_path):
     """The demo (studies/demo.toml; 7 min with -j 2 on two quiet cores): every point
     finished, jammed or capped, none failed; the figures that need no φ_c made, and the
-    field-collapse and finite-size figures exactly when the analysis found what they show
-    (at N ≤ 128 and strain 1 the χ_rig peaks are not significant: no φ_c is invented)."""
+    field-collapse figure exactly when the analysis found a collapse, and the finite-size
+    figure when a (σ, μ) has two sizes (at N ≤ 128 and strain 1 the χ_rig peaks are not
+    significant: its φ_c(N) panel then says so, no φ_c is invented)."""
     ws = str(tmp_path / "demo")
     assert cli.main(["study", "init", os.path.join(STUDIES, "demo.toml"), ws]) == 0
     assert cli.main(["study", "run", ws, "-j", "2"]) == 0
@@ -268,10 +269,10 @@ def test_demo_study_end_to_end(tmp_path):
         assert {name + ".png", name + ".pdf"} <= made, name
     with open(os.path.join(ws, "analysis", "fits.csv")) as fh:
         fits = [r for r in csv.DictReader(fh) if r["param"]]
-    sizes = {}                       # (σ, μ) -> the sizes with a φ_c
-    for r in fits:
-        if r["fit"] == "chi_peak":
-            n, rest = r["group"].split(maxsplit=1)
-            sizes.setdefault(rest, set()).add(n)
+    sizes = {}                       # (σ, μ) -> the sizes with f_rig
+    with open(os.path.join(ws, "analysis", "points.csv")) as fh:
+        for r in csv.DictReader(fh):
+            if r["status"] == "finished" and r["f_rig"] not in ("", "nan"):
+                sizes.setdefault((r["stress"], r["mu"]), set()).add(r["N"])
     assert ("field_collapse.png" in made) == any(r["fit"] == "field_collapse" for r in fits)
     assert ("finite_size.png" in made) == any(len(v) >= 2 for v in sizes.values())
