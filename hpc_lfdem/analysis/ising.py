@@ -3,7 +3,7 @@ a field H or none: a system with known exponents (β = 1/8, γ = 7/4, ν = 1, Δ
 T_c = 2/ln(1 + √2)) on which the collapse code of fits.py is checked. In a field the cluster,
 grown as without one, is flipped with the Metropolis probability of its field energy,
 min(1, exp(−2 H s n / T)) for n spins of sign s (detailed balance holds: the bond part is
-Wolff's; checked against exact enumeration in tests/unit/test_fits.py)."""
+Wolff's; checked against exact enumeration in tests/unit/test_ising.py)."""
 from __future__ import annotations
 
 import math
@@ -98,3 +98,20 @@ def measure(L: int, temperatures, n_meas: int, seed: int = 0, connected: bool = 
     res = {k: np.array(v) for k, v in out.items()}
     res.update(L=L, T=np.asarray(temperatures, float), H=float(field))
     return res
+
+
+def field_scan(L: int, fields, n_meas: int, seed: int = 0, below: float = 0.2,
+               above: float = 1.5, n_t: int = 9) -> list[dict]:
+    """One `measure` per field H (connected χ), at n_t temperatures T_c (1 + t) with t from
+    −below to +above times H^{1/Δ} = H^{8/15} (the field's scaling window), each field's
+    grid shifted by its own fraction of the spacing (unaligned, as fits.field_collapse's
+    checks need). Below T_c the window is kept short: Onsager's m has an effective exponent
+    d ln m / d ln(T_c − T) of 0.114 at t = −0.05 and 0.102 at −0.1 (corrections to scaling
+    that a collapse would read as β)."""
+    out = []
+    grid = np.linspace(-below, above, n_t)
+    for k, h in enumerate(fields):
+        shift = (k / len(fields) - 0.5) * (grid[1] - grid[0])
+        t = (grid + shift) * float(h) ** (8.0 / 15.0)
+        out.append(measure(L, T_C * (1.0 + t), n_meas, seed=seed * 100 + k, field=h))
+    return out

@@ -153,6 +153,7 @@ def _field_collapses(curves, phi_c) -> list:
             dropped += int(np.sum(~ok))
             data[j] = {k: v[ok] for k, v in d.items()}
         keep = [d["phi"].size >= 3 for d in data]
+        lost = [f"{c[0]:g}" for c, k in zip(cs, keep) if not k]
         cs = [c for c, k in zip(cs, keep) if k]
         data = [d for d, k in zip(data, keep) if k]
         if len(data) < 2:
@@ -169,7 +170,9 @@ def _field_collapses(curves, phi_c) -> list:
             fc.extra["mu"] = [c[0] for c in cs]
             if dropped:
                 fc.extra["note"] = (f"{dropped} points without positive f_rig and χ_rig "
-                                    "errors left out")
+                                    "errors left out" + (
+                                        f", and μ = {', '.join(lost)} (fewer than 3 points "
+                                        "left)" if lost else ""))
             out.append(_tag(fc, g))
         except FIT_ERRORS as exc:
             out.append(_note("field_collapse", g, str(exc)))

@@ -305,8 +305,8 @@ def field_collapse(curves, fit, outdir) -> list[str]:
 def finite_size(curves, phi_c, fit, outdir, title="") -> list[str]:
     """(a) χ_rig(φ) of each size (curves: N -> rows of one (σ, μ), at least two sizes) with
     its peak's φ_c where the analysis found one; (b) φ_c(N) against N^{−1/(2ν)} with the
-    extrapolation line (fit: phi_c_inf, a, nu), or, with fewer than two φ_c, what is
-    missing: the figure shows the data the extrapolation would need."""
+    extrapolation line (fit: phi_c_inf, a, nu; summary._extrapolations needs 3 sizes with a
+    φ_c), or what is missing: the figure shows the data the extrapolation would need."""
     fig, axes = figure(DOUBLE, 0.38, ncols=2)
     ax = axes[0][0]
     sizes = sorted(curves)
@@ -342,11 +342,13 @@ def finite_size(curves, phi_c, fit, outdir, title="") -> list[str]:
                 label=rf"$\phi_c^\infty$ = {fit['phi_c_inf']:.4f}")
         ax.legend(frameon=False)
     if not found:                               # the φ range where a φ_c would lie
-        ax.set_ylim(min(r["phi"] for c in curves.values() for r in c),
-                    max(r["phi"] for c in curves.values() for r in c))
-    if len(found) < 2:
+        lo = min(r["phi"] for c in curves.values() for r in c)
+        hi = max(r["phi"] for c in curves.values() for r in c)
+        ax.set_ylim(lo - 0.005, hi + 0.005)
+    if len(found) < 3:
         missing = [f"{n:g}" for n in sizes if n not in phi_c]
-        ax.text(0.5, 0.5, "no significant χ_rig peak at N = " + ", ".join(missing) +
-                "\n(no φ_c(N) extrapolation)", transform=ax.transAxes, ha="center",
-                va="center", fontsize=7)
+        why = (f"no φ_c at N = {', '.join(missing)}\n(fits.csv says why: no significant "
+               "χ_rig peak, or too few points)\n" if missing else "")
+        ax.text(0.5, 0.5, why + f"{len(found)} sizes with a φ_c: the N → ∞ extrapolation "
+                "needs 3", transform=ax.transAxes, ha="center", va="center", fontsize=6.5)
     return save(fig, outdir, "finite_size")

@@ -88,19 +88,21 @@ def make_all(workdir: str) -> list[str]:
                   if (g["N"], g["sigma"], mu) in curves]
             paths += plots.field_collapse(cs, f, out)
             break
-    # finite size: the (σ, μ) with the most sizes (then the most φ_c), drawn from two sizes
+    # finite size: the (σ, μ) with an extrapolation, else the most φ_c, else the most
+    # sizes; drawn from two sizes
     by_sm = {}
     for (n, s, mu) in curves:
         by_sm.setdefault((s, mu), []).append(n)
-    if by_sm and max(len(v) for v in by_sm.values()) >= 2:
-        sm = max(by_sm, key=lambda k: (len(by_sm[k]),
-                                       sum((n, *k) in phi_c for n in by_sm[k]), k))
-        ext = next((f for f in fits if f["name"] == "phi_c_extrapolation"
-                    and "phi_c_inf" in f and _group(f["group"]) == dict(sigma=sm[0],
-                                                                        mu=sm[1])), None)
+    exts = {(g["sigma"], g["mu"]): f for f in fits
+            if f["name"] == "phi_c_extrapolation" and "phi_c_inf" in f
+            for g in [_group(f["group"])]}
+    by_sm = {k: v for k, v in by_sm.items() if len(v) >= 2}
+    if by_sm:
+        sm = max(by_sm, key=lambda k: (k in exts, sum((n, *k) in phi_c for n in by_sm[k]),
+                                       len(by_sm[k]), k))
         paths += plots.finite_size({n: curves[(n, *sm)] for n in by_sm[sm]},
                                    {n: phi_c[(n, *sm)] for n in by_sm[sm] if (n, *sm) in phi_c},
-                                   ext, out, title=f"σ = {sm[0]:g}, μ = {sm[1]:g}")
+                                   exts.get(sm), out, title=f"σ = {sm[0]:g}, μ = {sm[1]:g}")
     # snapshot: the last snapshot of the finished point with f_rig nearest 1/2
     settings, pts = open_workspace(workdir)
     best, score = None, None

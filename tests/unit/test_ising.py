@@ -36,9 +36,9 @@ def test_wolff_matches_exact_enumeration(temperature, field):
     v = statistics.variance_error(s)
     assert abs(e.value - mean) < 4 * e.error, (e.value, e.error, mean)
     assert abs(L * L * v.value - var) < 4 * L * L * v.error, (L * L * v.value, var)
-    # the field's sign and size are seen (the test cannot pass on the field-free kernel)
+    # the simulation sees the field's size: at half the field the exact values are far
+    # outside its errors (the test cannot pass on a kernel that gets the field wrong)
     if field:
-        assert np.sign(mean) == np.sign(field)
-        free = _exact(temperature, 0.0)[0]
-        assert abs(mean - free) > 8 * e.error or abs(var - _exact(temperature, 0.0)[1]) > \
+        half = _exact(temperature, field / 2)
+        assert abs(e.value - half[0]) > 8 * e.error or abs(L * L * v.value - half[1]) > \
             8 * L * L * v.error

@@ -78,9 +78,8 @@ def test_field_collapse_leaves_out_points_without_errors():
     fits = summary.fit_all(rows, results)
     fc = [f for f in fits if f.name == "field_collapse"
           and f.extra["group"] == f"N=1000 sigma={synthetic.FIELD_STRESS:g}"]
-    assert len(fc) == 1 and fc[0].extra["note"].startswith("1 points")
-    n_before = _by("field_collapse", f"N=1000 sigma={synthetic.FIELD_STRESS:g}").n
-    assert fc[0].n == n_before - 2          # one point each of m and χ
+    assert len(fc) == 1 and fc[0].extra["note"] == ("1 points without positive f_rig and "
+                                                    "χ_rig errors left out")
     for k, v in synthetic.FIELD_TRUTH.items():
         assert fc[0].covers(k, v, k=K), (k, fc[0].params[k], fc[0].errors[k], v)
 
