@@ -16,7 +16,51 @@ BETA, GAMMA, NU = 0.125, 1.75, 1.0
 
 
 @numba.njit(cache=True)
-def _wolff(spins, temperature, field, n_therm, n_meas, seed):
+def _move(flat, L, p_add, temperature, field, stack, members):
+    """One Wolff cluster move: (change of the total magnetisation, cluster size)."""
+    n = L * L
+    s0 = np.random.randint(n)
+    sign = flat[s0]
+    flat[s0] = -sign
+    stack[0] = s0
+    members[0] = s0
+    top = 1
+    size = 1
+    while top > 0:
+        top -= 1
+        s = stack[top]
+        x, y = s % L, s // L
+        for d in range(4):
+            if d == 0:
+                nb = (x + 1) % L + y * L
+            elif d == 1:
+                nb = (x - 1 + L) % L + y * L
+            elif d == 2:
+                nb = x + ((y + 1) % L) * L
+            else:
+                nb = x + ((y - 1 + L) % L) * L
+            if flat[nb] == sign and np.random.random() < p_add:
+                flat[nb] = -sign
+                stack[top] = nb
+                top += 1
+                members[size] = nb
+                size += 1
+    # without a field dE = 0 and no number is drawn: the stream of the plain algorithm
+    d_energy = 2.0 * field * sign * size
+    if d_energy > 0.0 and np.random.random() >= math.exp(-d_energy / temperature):
+        for k in range(size):
+            flat[members[k]] = sign
+        return 0, size
+    return -2 * sign * size, size
+
+
+@numba.njit(cache=True)
+def _wolff(spins, temperature, field, n_therm, n_meas, seed, per_sweep):
+    """M/N after each of n_meas samples, after n_therm single moves; a sample is one cluster
+    move, or with per_sweep k moves, k = L² / (mean cluster of the n_therm moves), fixed,
+    after n_therm more samples (a sweep's worth: above T_c clusters are small). The moves
+    per sample must not depend on the chain: stopping once the clusters add up to L² picks
+    the states after large clusters and biases ⟨M⟩ (tests/unit/test_ising.py saw 15 %)."""
     np.random.seed(seed)
     L = spins.shape[0]
     n = L * L
@@ -28,56 +72,39 @@ def _wolff(spins, temperature, field, n_therm, n_meas, seed):
     total = 0
     for k in range(n):
         total += flat[k]
-    for it in range(n_therm + n_meas):
-        s0 = np.random.randint(n)
-        sign = flat[s0]
-        flat[s0] = -sign
-        stack[0] = s0
-        members[0] = s0
-        top = 1
-        size = 1
-        while top > 0:
-            top -= 1
-            s = stack[top]
-            x, y = s % L, s // L
-            for d in range(4):
-                if d == 0:
-                    nb = (x + 1) % L + y * L
-                elif d == 1:
-                    nb = (x - 1 + L) % L + y * L
-                elif d == 2:
-                    nb = x + ((y + 1) % L) * L
-                else:
-                    nb = x + ((y - 1 + L) % L) * L
-                if flat[nb] == sign and np.random.random() < p_add:
-                    flat[nb] = -sign
-                    stack[top] = nb
-                    top += 1
-                    members[size] = nb
-                    size += 1
-        # without a field dE = 0 and no number is drawn: the stream of the plain algorithm
-        d_energy = 2.0 * field * sign * size
-        if d_energy > 0.0 and np.random.random() >= math.exp(-d_energy / temperature):
-            for k in range(size):
-                flat[members[k]] = sign
-        else:
-            total -= 2 * sign * size
-        if it >= n_therm:
-            m[it - n_therm] = total / n
+    grown = 0
+    for it in range(n_therm):
+        dm, size = _move(flat, L, p_add, temperature, field, stack, members)
+        total += dm
+        grown += size
+    per = 1
+    if per_sweep:
+        per = max(1, int(round(n * n_therm / max(grown, 1))))
+        for it in range(n_therm * per):
+            dm, size = _move(flat, L, p_add, temperature, field, stack, members)
+            total += dm
+    for it in range(n_meas):
+        for j in range(per):
+            dm, size = _move(flat, L, p_add, temperature, field, stack, members)
+            total += dm
+        m[it] = total / n
     return m
 
 
 def magnetisation_series(L: int, temperature: float, n_meas: int, n_therm: int = 1000,
-                         seed: int = 0, field: float = 0.0) -> np.ndarray:
-    """After each of n_meas Wolff cluster moves (after n_therm from all up): |M|/N without
-    a field, M/N in one (its sign is then the field's): (n_meas,) float64."""
+                         seed: int = 0, field: float = 0.0, per_sweep: bool = False
+                         ) -> np.ndarray:
+    """After each of n_meas samples (after n_therm from all up; a sample is a Wolff cluster
+    move, or with per_sweep a sweep's worth of them, _wolff): |M|/N without a field, M/N in
+    one (its sign is then the field's): (n_meas,) float64."""
     spins = np.ones((L, L), np.int64)
-    m = _wolff(spins, float(temperature), float(field), int(n_therm), int(n_meas), int(seed))
+    m = _wolff(spins, float(temperature), float(field), int(n_therm), int(n_meas), int(seed),
+               bool(per_sweep))
     return np.abs(m) if field == 0.0 else m
 
 
 def measure(L: int, temperatures, n_meas: int, seed: int = 0, connected: bool = True,
-            field: float = 0.0) -> dict:
+            field: float = 0.0, per_sweep: bool = False) -> dict:
     """m = ⟨|M|/N⟩ and χ = N (⟨m²⟩ − ⟨|m|⟩²)/T (connected; else N ⟨m²⟩/T) at each
     temperature, with errors (statistics.mean_error, variance_error) and the correlation of
     the m and χ estimates (statistics.correlation_of_means: they come from one series; about
@@ -86,7 +113,8 @@ def measure(L: int, temperatures, n_meas: int, seed: int = 0, connected: bool = 
     from hpc_lfdem.analysis import statistics as st
     out = {k: [] for k in ("m", "m_err", "chi", "chi_err", "m_chi_corr")}
     for k, t in enumerate(temperatures):
-        s = magnetisation_series(L, t, n_meas, seed=seed * 1000 + k + 1, field=field)
+        s = magnetisation_series(L, t, n_meas, seed=seed * 1000 + k + 1, field=field,
+                                 per_sweep=per_sweep)
         e = st.mean_error(s)
         v = st.variance_error(s) if connected else st.mean_error(s**2)
         out["m"].append(e.value)
@@ -102,7 +130,7 @@ def measure(L: int, temperatures, n_meas: int, seed: int = 0, connected: bool = 
 
 def field_scan(L: int, fields, n_meas: int, seed: int = 0, below: float = 0.2,
                above: float = 1.5, n_t: int = 9) -> list[dict]:
-    """One `measure` per field H (connected χ), at n_t temperatures T_c (1 + t) with t from
+    """One `measure` per field H (connected χ, n_meas sweeps), at n_t temperatures T_c (1 + t) with t from
     −below to +above times H^{1/Δ} = H^{8/15} (the field's scaling window), each field's
     grid shifted by its own fraction of the spacing (unaligned, as fits.field_collapse's
     checks need). Below T_c the window is kept short: Onsager's m has an effective exponent
@@ -113,5 +141,6 @@ def field_scan(L: int, fields, n_meas: int, seed: int = 0, below: float = 0.2,
     for k, h in enumerate(fields):
         shift = (k / len(fields) - 0.5) * (grid[1] - grid[0])
         t = (grid + shift) * float(h) ** (8.0 / 15.0)
-        out.append(measure(L, T_C * (1.0 + t), n_meas, seed=seed * 100 + k, field=h))
+        out.append(measure(L, T_C * (1.0 + t), n_meas, seed=seed * 100 + k, field=h,
+                           per_sweep=True))
     return out

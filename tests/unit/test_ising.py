@@ -1,6 +1,7 @@
 """The Wolff Monte Carlo of analysis/ising.py, in a field and without, against exact
 enumeration of the 4 × 4 periodic lattice (65,536 states): ⟨M/N⟩ (⟨|M|/N⟩ without a field)
-and N var(M/N), within 4 of their autocorrelation-aware errors."""
+and N var(M/N), within 4 of their autocorrelation-aware errors, sampled per cluster move
+and per sweep."""
 import itertools
 
 import numpy as np
@@ -27,10 +28,12 @@ def _exact(temperature, field):
     return mean, n * float(w @ (m - mean) ** 2)
 
 
-@pytest.mark.parametrize("temperature,field", [(2.5, 0.1), (2.0, -0.05), (3.0, 0.3),
-                                               (2.3, 0.0)])
-def test_wolff_matches_exact_enumeration(temperature, field):
-    s = ising.magnetisation_series(L, temperature, 200_000, seed=7, field=field)
+@pytest.mark.parametrize("temperature,field,per_sweep", [
+    (2.5, 0.1, False), (2.0, -0.05, False), (3.0, 0.3, False), (2.3, 0.0, False),
+    (2.5, 0.1, True), (3.0, 0.3, True)])
+def test_wolff_matches_exact_enumeration(temperature, field, per_sweep):
+    s = ising.magnetisation_series(L, temperature, 200_000 if not per_sweep else 50_000,
+                                   seed=7, field=field, per_sweep=per_sweep)
     mean, var = _exact(temperature, field)
     e = statistics.mean_error(s)
     v = statistics.variance_error(s)
