@@ -51,3 +51,9 @@ def test_coverage_collapse_runs(tmp_path):
               "--json", str(tmp_path / "c.json"), tmp_path=tmp_path)
     assert "phi_c" in out and "cover 1σ" in out
     assert (tmp_path / "c.json").stat().st_size > 0
+
+
+def test_ising_field_collapse_runs(tmp_path):
+    out = run("ising_field_collapse.py", "--L", "16", "--fields", "0.1,0.05", "--sweeps",
+              "300", "--boot", "2", tmp_path=tmp_path)
+    assert "phi_c" in out and "log_h1" in out and "pull" in out

@@ -1,0 +1,50 @@
+"""The field-scaling collapse (fits.field_collapse) on the 2D Ising model in a field, whose
+answers are exact: T_c = 2/ln(1 + √2), β = 1/8, γ = 7/4, Δ = 15/8 and scaling fields
+h_j / h_1 = H_j / H_1. Temperature plays φ (φ − φ_c ↔ T_c − T: the magnetisation grows
+below T_c as f_rig does above φ_c), H plays h(μ). Prints each estimate with its bootstrap
+error, 68 % interval and pull (estimate − truth)/error. A measurement, not a test: docs/
+results.md has what it gave and why it is not one yet.
+
+    python scripts/ising_field_collapse.py --L 96 --sweeps 20000 --seed 2028
+"""
+import argparse
+import math
+import time
+
+from hpc_lfdem.analysis import fits, ising
+
+
+def main():
+    ap = argparse.ArgumentParser()
+    ap.add_argument("--L", type=int, default=96)
+    ap.add_argument("--fields", default="0.02,0.01,0.005")
+    ap.add_argument("--sweeps", type=int, default=20000, help="samples per temperature")
+    ap.add_argument("--seed", type=int, default=2028)
+    ap.add_argument("--below", type=float, default=0.2, help="low-T side, in H^{8/15}")
+    ap.add_argument("--above", type=float, default=1.5, help="high-T side, in H^{8/15}")
+    ap.add_argument("--boot", type=int, default=16)
+    a = ap.parse_args()
+    fields = [float(x) for x in a.fields.split(",")]
+    t0 = time.time()
+    data = ising.field_scan(a.L, fields, a.sweeps, seed=a.seed, below=a.below, above=a.above)
+    for d in data:
+        d["phi"] = -d["T"]                       # φ − φ_c = T_c − T
+    print(f"# L = {a.L}, H = {fields}, {a.sweeps} sweeps per temperature, seed {a.seed}, "
+          f"t from −{a.below} to +{a.above} × H^(8/15); Monte Carlo {time.time() - t0:.0f} s")
+    f = fits.field_collapse(data, p0=[-ising.T_C, 0.3, 1.0] + [-1.0] * (len(fields) - 1),
+                            n_boot=a.boot)
+    truth = dict(phi_c=-ising.T_C, beta=ising.BETA, gamma=ising.GAMMA,
+                 Delta=ising.BETA + ising.GAMMA,
+                 **{f"log_h{j}": math.log(h / fields[0]) for j, h in enumerate(fields[1:], 1)})
+    print(f"# S = {f.quality:.3g} on {f.n} points")
+    print(f"{'param':>8} {'estimate':>10} {'error':>8} {'68% interval':>22} {'truth':>9} "
+          f"{'pull':>6}")
+    for k, v in truth.items():
+        lo, hi = f.ci.get(k, (math.nan, math.nan))
+        e = f.errors[k]
+        print(f"{k:>8} {f.params[k]:10.4f} {e:8.4f} {lo:10.4f} {hi:10.4f}  {v:9.4f} "
+              f"{(f.params[k] - v) / e:6.2f}")
+
+
+if __name__ == "__main__":
+    main()
