@@ -111,7 +111,8 @@ def histogram_block(hist: np.ndarray) -> int:
 
 def _bins_jackknife(hist: np.ndarray, block: int):
     """Blocked-jackknife error of each bin's fraction Σ_t c_tb / Σ_t Σ_b c_tb (None with
-    fewer than 2 blocks)."""
+    fewer than 2 blocks; block: st.jack_block's)."""
+    block = st.jack_block(hist.shape[0], block)
     k = hist.shape[0] // block
     if k < 2:
         return None
@@ -230,7 +231,8 @@ class PointResult:
 
 
 def _ratio_jackknife(num: np.ndarray, den: np.ndarray, block: int) -> tuple[float, float]:
-    """Σnum/Σden over snapshots with a blocked jackknife error."""
+    """Σnum/Σden over snapshots with a blocked jackknife error (block: st.jack_block's)."""
+    block = st.jack_block(num.size, block)
     k = num.size // block
     r = float(num.sum() / den.sum()) if den.sum() > 0 else float("nan")
     if k < 2 or not np.isfinite(r):

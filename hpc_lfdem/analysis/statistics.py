@@ -26,6 +26,9 @@ MIN_BLOCKS = 32        # blocking levels with fewer blocks are too noisy to use
 CHECK_BLOCKS = 16      # blocking_check goes down to 16 blocks: the level's own error (≥ 18%)
                        # widens its tolerance, so a noisy level weakens the check, no more
 CHECK_K = 3.0          # blocking_check: disagreement beyond 3 standard errors of the difference
+MIN_JACK_BLOCKS = 5    # a jackknife over K blocks has K − 1 degrees of freedom: with K = 2 its
+                       # error is as often 0.1 of the truth as not (χ² with one degree); the
+                       # block is shortened to give at least 5 (then reliable is false anyway)
 
 
 def autocorrelation(x: np.ndarray) -> np.ndarray:
@@ -179,11 +182,18 @@ def block_size(x: np.ndarray, c: float = SOKAL_C) -> int:
     return max(1, int(math.ceil(c * t)))
 
 
+def jack_block(n: int, block: int) -> int:
+    """The jackknife block for n samples: `block`, shortened to leave MIN_JACK_BLOCKS
+    blocks (a series shorter than that: single samples)."""
+    return max(1, min(int(block), n // MIN_JACK_BLOCKS))
+
+
 def jackknife(x: np.ndarray, func, block: int) -> tuple[float, float, int]:
     """Blocked jackknife of func(series) -> float: (func(x), error, number of blocks K).
     The series is cut to K·block samples (the tail dropped); each leave-one-block-out estimate
-    uses the others; error² = (K − 1)/K Σ (f_k − f̄)²."""
+    uses the others; error² = (K − 1)/K Σ (f_k − f̄)². The block is `jack_block`'s."""
     x = np.asarray(x, float)
+    block = jack_block(x.size, block)
     k = x.size // block
     if k < 2:
         return float(func(x)), float("nan"), k
@@ -196,14 +206,14 @@ def jackknife(x: np.ndarray, func, block: int) -> tuple[float, float, int]:
 
 def variance_error(x: np.ndarray, block: int | None = None) -> Estimate:
     """Sample variance (ddof = 1) with a blocked-jackknife error (block: `block_size` unless
-    given). `tau` of the result is the block length used, `reliable` says K ≥ 10 blocks;
-    error_error = error/√(2(K − 1))."""
+    given, shortened by `jack_block`). `tau` of the result is the block length used,
+    `reliable` says K ≥ 10 blocks; error_error = error/√(2(K − 1))."""
     x = np.asarray(x, float)
     x = x[np.isfinite(x)]
     if x.size < 4:
         v = float(x.var(ddof=1)) if x.size > 1 else float("nan")
         return Estimate(v, float("nan"), float("nan"), x.size, False)
-    b = block or block_size(x)
+    b = jack_block(x.size, block or block_size(x))
     k = x.size // b
     if k < 2:
         return Estimate(float(x.var(ddof=1)), float("nan"), float(b), x.size, False)

@@ -84,6 +84,21 @@ def test_variance_error_covers_true_variance_at_68_percent():
     assert np.median(blocks) >= 5 * TAU * 0.8        # blocks ≈ 5τ long
 
 
+def test_variance_error_of_short_series_keeps_five_blocks():
+    """41 snapshots with τ = 4 (a pilot point had this): 5 τ blocks left 1–3 of them, and a
+    jackknife over 2 blocks gave errors below a quarter of the true spread on 7% of the
+    series (one pilot point: χ_rig = 81 ± 0.7 where its neighbours had ± 8–15). With at
+    lea5 blocks that falls to 2%, and no error is missing."""
+    x = ar1(2000, 41, 11, r=0.6)
+    got = [st.variance_error(xi) for xi in x]
+    err = np.array([e.error for e in got])
+    spread = np.std([e.value for e in got])
+    assert all(41 // int(e.tau) >= st.MIN_JACK_BLOCKS for e in got)
+    assert np.all(np.isfinite(err))
+    assert np.mean(err < 0.25 * spread) < 0.035
+    assert not any(e.reliable for e in got)
+
+
 def test_jackknife_of_variance_equals_fast_variance_error():
     x = ar1(1, 3000, 6)[0]
     e = st.variance_error(x, block=50)
