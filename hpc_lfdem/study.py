@@ -500,8 +500,11 @@ def analyze(workdir: str) -> dict:
         res = point_mod.analyse_point([os.path.join(point_dir(workdir, p), "run.h5")
                                        for p in done], transient=settings["transient"])
         results[g] = res
-        note = f"{n_capped} capped seed(s) left out" if n_capped else ""
-        rows.append(dict(res.row(), status="finished", note=note))
+        # a point at the edge of jamming: the flowing seeds' averages, and said so
+        notes = [f"{st.count('jammed')} of {len(ps)} seeds jammed (the flowing seeds' "
+                 "averages)"] if "jammed" in st else []
+        notes += [f"{n_capped} capped seed(s) left out"] if n_capped else []
+        rows.append(dict(res.row(), status="finished", note="; ".join(notes)))
     fits = summary.fit_all(rows, results)
     summary.flow_states(rows)
     out = os.path.join(workdir, "analysis")

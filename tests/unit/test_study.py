@@ -179,6 +179,27 @@ seed = [1]
 """
 
 
+def test_point_with_a_jammed_seed_says_so(mini, tmp_path):
+    """A state point whose second seed jammed (at the edge of jamming): analyze gives the
+    flowing seed's averages in a finished row and notes the jammed seed."""
+    ws = str(tmp_path / "ws")
+    shutil.copytree(mini, ws)
+    text = open(os.path.join(ws, "study.toml")).read().replace("seed = [1]", "seed = [1, 2]")
+    f = tmp_path / "two_seeds.toml"
+    f.write_text(text.replace('base_scene = "demo_base.toml"',
+                              f'base_scene = "{os.path.join(STUDIES, "demo_base.toml")}"'))
+    assert cli.main(["study", "init", str(f), ws]) == 0
+    settings, points = study.open_workspace(ws)
+    for p in points:
+        if p.seed == 2:
+            study._write_state(study.point_dir(ws, p), status="jammed", strain=0.05)
+    rows = study.analyze(ws)["points"]
+    assert len(rows) == 6 and all(r["status"] == "finished" and r["seeds"] == 1
+                                  for r in rows)
+    assert all(r["note"] == "1 of 2 seeds jammed (the flowing seeds' averages)"
+               for r in rows)
+
+
 def _capped_workspace(tmp_path, steps, jam):
     f = tmp_path / "capped.toml"
     f.write_text(CAPPED.format(base=os.path.join(STUDIES, "demo_base.toml"), steps=steps,
