@@ -21,14 +21,17 @@ import numpy as np
 SECONDS_PER_STEP_N2000 = 15.2e-3
 COST_EXPONENT = 1.13
 
-# (μ, σ) -> ((φ, steps per strain), ...), N = 500, one configuration each, over the sampled
-# strain (scripts/steps_per_strain.py on the pilot workspaces; docs/results.md)
+# (μ, σ) -> ((φ, steps per strain), ...), N = 500, over the sampled strain, the mean of the
+# runs of a point (one or two configurations; scripts/steps_per_strain.py on the pilot
+# workspaces, bench_results/pilot_steps_per_strain.txt). Two configurations of one point
+# differed by up to 47 % (φ = 0.7825: 38,700 and 56,949).
 STEPS_PER_STRAIN = {
     (1.0, 100.0): ((0.76, 9549), (0.765, 12911), (0.77, 17783), (0.775, 20075),
-                   (0.78, 29737), (0.785, 57998), (0.79, 100345)),
+                   (0.78, 35284), (0.7825, 47824), (0.785, 59615), (0.7875, 67489),
+                   (0.79, 100345)),
     (1.0, 10.0): ((0.76, 16320),),        # the σ = 10 validation runs (docs/validation.md)
-    (100.0, 100.0): ((0.72, 5666), (0.74, 8653), (0.75, 14926), (0.755, 16447),
-                     (0.76, 36561), (0.765, 46754)),
+    (100.0, 100.0): ((0.72, 5666), (0.74, 8681), (0.75, 14926), (0.755, 16447),
+                     (0.76, 35709), (0.765, 46754)),
     (100.0, 10.0): ((0.72, 12766), (0.74, 22305), (0.76, 35409)),
     (100.0, 3.0): ((0.72, 15329), (0.74, 19821), (0.76, 25617), (0.78, 58227)),
     (100.0, 1.0): ((0.72, 19670), (0.74, 20800), (0.76, 26394), (0.78, 40852)),

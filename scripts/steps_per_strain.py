@@ -1,8 +1,9 @@
 """Steps per strain unit of every finished point of study workspaces, over the sampled
 window (past the transient): the numbers behind hpc_lfdem/cost.py's table. From the
 snapshots' step and strain (so timeseries_every does not matter); a point's landing
-steps of length 0 are counted, as they cost a solve. Prints a table, then the table as
-cost.STEPS_PER_STRAIN takes it.
+steps of length 0 are counted, as they cost a solve. Prints a table (a row per run), then
+the table as cost.STEPS_PER_STRAIN takes it: the mean over the runs (seeds, or the same
+point in two workspaces) of each (μ, σ, φ).
 
     python scripts/steps_per_strain.py runs/pilot runs/flow [--out T]
 """
@@ -44,10 +45,13 @@ def main(argv=None) -> int:
     lines = [f"# {' '.join(a.workdirs)}", f"{'mu':>6} {'sigma':>7} {'phi':>7} {'N':>6} "
              f"{'steps/strain':>13}"]
     lines += [f"{m:6g} {s:7g} {f:7.4f} {n:6d} {x:13.0f}" for m, s, f, n, x in rows]
-    table = {}
+    runs = {}
     for m, s, f, n, x in rows:
-        table.setdefault((m, s), []).append(f"({f:g}, {x:.0f})")
-    lines.append("# as cost.STEPS_PER_STRAIN:")
+        runs.setdefault((m, s, f), []).append(x)
+    table = {}
+    for (m, s, f), xs in runs.items():
+        table.setdefault((m, s), []).append(f"({f:g}, {np.mean(xs):.0f})")
+    lines.append("# as cost.STEPS_PER_STRAIN (mean over the runs of a point):")
     lines += [f"#   ({m!r}, {s!r}): ({', '.join(v)},)," for (m, s), v in table.items()]
     text = "\n".join(lines) + "\n"
     sys.stdout.write(text)

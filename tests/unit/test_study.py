@@ -67,6 +67,14 @@ def test_steps_per_strain_script(mini, tmp_path):
         want = (run.snapshots[-1].step - run.snapshots[k].step) / (g[-1] - g[k])
     got = [float(r[4]) for r in rows if float(r[0]) == p.mu and float(r[2]) == p.phi]
     assert got == [pytest.approx(want, abs=0.5)] and want > 0
+    # a point seen twice (two seeds, two workspaces) is one entry of the cost table, the mean
+    out = subprocess.run([sys.executable, script, mini, mini], check=True,
+                         capture_output=True, text=True).stdout
+    rows2 = [r for r in out.splitlines() if r and not r.startswith("#")][1:]
+    assert len(rows2) == 2 * len(rows)
+    entry = [r for r in out.splitlines() if r.startswith(f"#   ({p.mu!r}, {p.stress!r})")]
+    assert len(entry) == 1 and entry[0].count(f"({p.phi:g}, ") == 1
+    assert f"({p.phi:g}, {want:.0f})" in entry[0]
 
 
 def test_finished_points_are_skipped(mini):
