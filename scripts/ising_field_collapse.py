@@ -2,10 +2,11 @@
 answers are exact: T_c = 2/ln(1 + √2), β = 1/8, γ = 7/4, Δ = 15/8 and scaling fields
 h_j / h_1 = H_j / H_1. Temperature plays φ (φ − φ_c ↔ T_c − T: the magnetisation grows
 below T_c as f_rig does above φ_c), H plays h(μ). Prints each estimate with its bootstrap
-error, 68 % interval and pull (estimate − truth)/error. A measurement, not a test: docs/
-results.md has what it gave and why it is not one yet.
+error, 68 % interval and pull (estimate − truth)/error. A measurement, not a test: at the
+fields a lattice of this machine can hold, corrections to scaling are many times the
+errors (docs/results.md).
 
-    python scripts/ising_field_collapse.py --L 96 --sweeps 20000 --seed 2028
+    python scripts/ising_field_collapse.py --L 64 --sweeps 10000 --seed 2028
 """
 import argparse
 import math
@@ -16,11 +17,12 @@ from hpc_lfdem.analysis import fits, ising
 
 def main():
     ap = argparse.ArgumentParser()
-    ap.add_argument("--L", type=int, default=96)
+    ap.add_argument("--L", type=int, default=64)
     ap.add_argument("--fields", default="0.02,0.01,0.005")
-    ap.add_argument("--sweeps", type=int, default=20000, help="samples per temperature")
+    ap.add_argument("--sweeps", type=int, default=10000,
+                    help="Swendsen–Wang sweeps per temperature")
     ap.add_argument("--seed", type=int, default=2028)
-    ap.add_argument("--below", type=float, default=0.2, help="low-T side, in H^{8/15}")
+    ap.add_argument("--below", type=float, default=0.6, help="low-T side, in H^{8/15}")
     ap.add_argument("--above", type=float, default=1.5, help="high-T side, in H^{8/15}")
     ap.add_argument("--boot", type=int, default=16)
     a = ap.parse_args()

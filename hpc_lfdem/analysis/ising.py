@@ -1,9 +1,15 @@
-"""2D Ising model (square lattice, periodic, J = 1, k_B = 1) by Wolff cluster Monte Carlo, in
-a field H or none: a system with known exponents (β = 1/8, γ = 7/4, ν = 1, Δ = β + γ = 15/8,
-T_c = 2/ln(1 + √2)) on which the collapse code of fits.py is checked. In a field the cluster,
-grown as without one, is flipped with the Metropolis probability of its field energy,
-min(1, exp(−2 H s n / T)) for n spins of sign s (detailed balance holds: the bond part is
-Wolff's; checked against exact enumeration in tests/unit/test_ising.py)."""
+"""2D Ising model (square lattice, periodic, J = 1, k_B = 1) by cluster Monte Carlo, in a
+field H or none: a system with known exponents (β = 1/8, γ = 7/4, ν = 1, Δ = β + γ = 15/8,
+T_c = 2/ln(1 + √2)) on which the collapse code of fits.py is checked. Without a field,
+Wolff's single-cluster moves. In a field, Swendsen–Wang sweeps with a ghost spin (the field
+is a bond of strength |H| from every spin to a ghost of the field's sign; clusters joined to
+the ghost take its sign, the others a random one). The single Wolff cluster flipped with
+the Metropolis probability of its field energy, used here before, is exact too, but in the
+scaling regime (ξ_H ~ H^{−8/15} well below L, H L^{15/8} ≫ 1) nearly every cluster it grows
+is too big to flip against the field: at L = 128, H = 0.002, t = +0.05 it still read
+m = 0.81 ± 0.01 from the all-up start after 2,000 sweeps' worth of moves, where
+Swendsen–Wang reads 0.162 ± 0.004 (τ ≈ 2 sweeps). Both algorithms are checked against exact enumeration of the
+4 × 4 lattice in tests/unit/test_ising.py."""
 from __future__ import annotations
 
 import math
@@ -16,7 +22,7 @@ BETA, GAMMA, NU = 0.125, 1.75, 1.0
 
 
 @numba.njit(cache=True)
-def _move(flat, L, p_add, temperature, field, stack, members):
+def _move(flat, L, p_add, stack, members):
     """One Wolff cluster move: (change of the total magnetisation, cluster size)."""
     n = L * L
     s0 = np.random.randint(n)
@@ -45,17 +51,78 @@ def _move(flat, L, p_add, temperature, field, stack, members):
                 top += 1
                 members[size] = nb
                 size += 1
-    # without a field dE = 0 and no number is drawn: the stream of the plain algorithm
-    d_energy = 2.0 * field * sign * size
-    if d_energy > 0.0 and np.random.random() >= math.exp(-d_energy / temperature):
-        for k in range(size):
-            flat[members[k]] = sign
-        return 0, size
     return -2 * sign * size, size
 
 
 @numba.njit(cache=True)
-def _wolff(spins, temperature, field, n_therm, n_meas, seed, per_sweep):
+def _root(parent, i):
+    r = i
+    while parent[r] != r:
+        r = parent[r]
+    while parent[i] != r:                 # path compression
+        parent[i], i = r, parent[i]
+    return r
+
+
+@numba.njit(cache=True)
+def _join(parent, a, b):
+    ra, rb = _root(parent, a), _root(parent, b)
+    if ra != rb:
+        parent[max(ra, rb)] = min(ra, rb)
+
+
+@numba.njit(cache=True)
+def _sw_sweep(flat, L, p_bond, p_ghost, ghost_sign, parent, new):
+    """One Swendsen–Wang sweep with a ghost spin (index L², sign ghost_sign): the total
+    magnetisation after it."""
+    n = L * L
+    for i in range(n + 1):
+        parent[i] = i
+    for s in range(n):
+        x, y = s % L, s // L
+        right, down = (x + 1) % L + y * L, x + ((y + 1) % L) * L
+        if flat[right] == flat[s] and np.random.random() < p_bond:
+            _join(parent, s, right)
+        if flat[down] == flat[s] and np.random.random() < p_bond:
+            _join(parent, s, down)
+        if flat[s] == ghost_sign and np.random.random() < p_ghost:
+            _join(parent, s, n)
+    g = _root(parent, n)
+    new[:] = 0
+    total = 0
+    for s in range(n):
+        r = _root(parent, s)
+        if r == g:
+            new[r] = ghost_sign
+        elif new[r] == 0:
+            new[r] = 1 if np.random.random() < 0.5 else -1
+        flat[s] = new[r]
+        total += new[r]
+    return total
+
+
+@numba.njit(cache=True)
+def _swendsen_wang(spins, temperature, field, n_therm, n_meas, seed):
+    """M/N after each of n_meas sweeps, after n_therm."""
+    np.random.seed(seed)
+    L = spins.shape[0]
+    n = L * L
+    p_bond = 1.0 - math.exp(-2.0 / temperature)
+    p_ghost = 1.0 - math.exp(-2.0 * abs(field) / temperature)
+    ghost_sign = 1 if field > 0 else -1
+    parent = np.empty(n + 1, np.int64)
+    new = np.empty(n + 1, np.int64)
+    flat = spins.ravel()
+    for it in range(n_therm):
+        _sw_sweep(flat, L, p_bond, p_ghost, ghost_sign, parent, new)
+    m = np.empty(n_meas)
+    for it in range(n_meas):
+        m[it] = _sw_sweep(flat, L, p_bond, p_ghost, ghost_sign, parent, new) / n
+    return m
+
+
+@numba.njit(cache=True)
+def _wolff(spins, temperature, n_therm, n_meas, seed, per_sweep):
     """M/N after each of n_meas samples, after n_therm single moves; a sample is one cluster
     move, or with per_sweep k moves, k = L² / (mean cluster of the n_therm moves), fixed,
     after n_therm more samples (a sweep's worth: above T_c clusters are small). The moves
@@ -74,18 +141,18 @@ def _wolff(spins, temperature, field, n_therm, n_meas, seed, per_sweep):
         total += flat[k]
     grown = 0
     for it in range(n_therm):
-        dm, size = _move(flat, L, p_add, temperature, field, stack, members)
+        dm, size = _move(flat, L, p_add, stack, members)
         total += dm
         grown += size
     per = 1
     if per_sweep:
         per = max(1, int(round(n * n_therm / max(grown, 1))))
         for it in range(n_therm * per):
-            dm, size = _move(flat, L, p_add, temperature, field, stack, members)
+            dm, size = _move(flat, L, p_add, stack, members)
             total += dm
     for it in range(n_meas):
         for j in range(per):
-            dm, size = _move(flat, L, p_add, temperature, field, stack, members)
+            dm, size = _move(flat, L, p_add, stack, members)
             total += dm
         m[it] = total / n
     return m
@@ -94,13 +161,19 @@ def _wolff(spins, temperature, field, n_therm, n_meas, seed, per_sweep):
 def magnetisation_series(L: int, temperature: float, n_meas: int, n_therm: int = 1000,
                          seed: int = 0, field: float = 0.0, per_sweep: bool = False
                          ) -> np.ndarray:
-    """After each of n_meas samples (after n_therm from all up; a sample is a Wolff cluster
-    move, or with per_sweep a sweep's worth of them, _wolff): |M|/N without a field, M/N in
-    one (its sign is then the field's): (n_meas,) float64."""
+    """After each of n_meas samples (after n_therm from all up), |M|/N without a field (a
+    sample is a Wolff cluster move, or with per_sweep a sweep's worth of them, _wolff), M/N
+    in one (a sample is a Swendsen–Wang sweep; per_sweep has no meaning there): (n_meas,)
+    float64."""
     spins = np.ones((L, L), np.int64)
-    m = _wolff(spins, float(temperature), float(field), int(n_therm), int(n_meas), int(seed),
+    if field != 0.0:
+        if per_sweep:
+            raise ValueError("per_sweep: in a field every sample is a Swendsen–Wang sweep")
+        return _swendsen_wang(spins, float(temperature), float(field), int(n_therm),
+                              int(n_meas), int(seed))
+    m = _wolff(spins, float(temperature), int(n_therm), int(n_meas), int(seed),
                bool(per_sweep))
-    return np.abs(m) if field == 0.0 else m
+    return np.abs(m)
 
 
 def measure(L: int, temperatures, n_meas: int, seed: int = 0, connected: bool = True,
@@ -130,7 +203,8 @@ def measure(L: int, temperatures, n_meas: int, seed: int = 0, connected: bool = 
 
 def field_scan(L: int, fields, n_meas: int, seed: int = 0, below: float = 0.2,
                above: float = 1.5, n_t: int = 9) -> list[dict]:
-    """One `measure` per field H (connected χ, n_meas sweeps), at n_t temperatures T_c (1 + t) with t from
+    """One `measure` per field H (connected χ, n_meas sweeps), at n_t temperatures
+    T_c (1 + t) with t from
     −below to +above times H^{1/Δ} = H^{8/15} (the field's scaling window), each field's
     grid shifted by its own fraction of the spacing (unaligned, as fits.field_collapse's
     checks need). Below T_c the window is kept short: Onsager's m has an effective exponent
@@ -141,6 +215,5 @@ def field_scan(L: int, fields, n_meas: int, seed: int = 0, below: float = 0.2,
     for k, h in enumerate(fields):
         shift = (k / len(fields) - 0.5) * (grid[1] - grid[0])
         t = (grid + shift) * float(h) ** (8.0 / 15.0)
-        out.append(measure(L, T_C * (1.0 + t), n_meas, seed=seed * 100 + k, field=h,
-                           per_sweep=True))
+        out.append(measure(L, T_C * (1.0 + t), n_meas, seed=seed * 100 + k, field=h))
     return out

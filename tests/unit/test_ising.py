@@ -1,7 +1,7 @@
-"""The Wolff Monte Carlo of analysis/ising.py, in a field and without, against exact
-enumeration of the 4 × 4 periodic lattice (65,536 states): ⟨M/N⟩ (⟨|M|/N⟩ without a field)
-and N var(M/N), within 4 of their autocorrelation-aware errors, sampled per cluster move
-and per sweep."""
+"""The Monte Carlo of analysis/ising.py (Wolff without a field, sampled per cluster move and
+per sweep; Swendsen–Wang with a ghost spin in one) against exact enumeration of the 4 × 4
+periodic lattice (65,536 states): ⟨M/N⟩ (⟨|M|/N⟩ without a field) and N var(M/N), within 4
+of their autocorrelation-aware errors."""
 import itertools
 
 import numpy as np
@@ -29,9 +29,9 @@ def _exact(temperature, field):
 
 
 @pytest.mark.parametrize("temperature,field,per_sweep", [
-    (2.5, 0.1, False), (2.0, -0.05, False), (3.0, 0.3, False), (2.3, 0.0, False),
-    (2.5, 0.1, True), (3.0, 0.3, True)])
-def test_wolff_matches_exact_enumeration(temperature, field, per_sweep):
+    (2.5, 0.1, False), (2.0, -0.05, False), (3.0, 0.3, False), (2.3, 0.01, False),
+    (2.3, 0.0, False), (2.3, 0.0, True), (3.0, 0.0, True)])
+def test_cluster_monte_carlo_matches_exact_enumeration(temperature, field, per_sweep):
     s = ising.magnetisation_series(L, temperature, 200_000 if not per_sweep else 50_000,
                                    seed=7, field=field, per_sweep=per_sweep)
     mean, var = _exact(temperature, field)
@@ -45,3 +45,8 @@ def test_wolff_matches_exact_enumeration(temperature, field, per_sweep):
         half = _exact(temperature, field / 2)
         assert abs(e.value - half[0]) > 8 * e.error or abs(L * L * v.value - half[1]) > \
             8 * L * L * v.error
+
+
+def test_per_sweep_in_a_field_is_refused():
+    with pytest.raises(ValueError, match="per_sweep"):
+        ising.magnetisation_series(L, 2.5, 10, field=0.1, per_sweep=True)
