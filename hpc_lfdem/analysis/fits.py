@@ -575,6 +575,15 @@ def collapse_quality(sets, master: str = "line") -> tuple[float, int]:
     return (total / count if count else float("inf")), int(count)
 
 
+def collapses(quality: float, n: int) -> bool:
+    """Whether a collapse's S on n points is within what its errors allow: S ≤ 1 + 3√(2/n)
+    (S ≈ 1 with a spread of about √(2/n) when the curves collapse within their errors). On
+    the 2D Ising model in a field S was 3–16 on 50 points while the exponents were 4–116
+    errors off (corrections to scaling, docs/results.md); on the synthetic field data it
+    stays near 1."""
+    return bool(n > 0 and np.isfinite(quality) and quality <= 1.0 + 3.0 * math.sqrt(2.0 / n))
+
+
 def joint_quality(groups: dict, master: str = "line") -> tuple[float, int]:
     """S of several observables collapsed at once: groups maps an observable's name to its
     list of (x, y, dy) curves; each is collapsed on its own and S is the mean over all points

@@ -168,11 +168,17 @@ def _field_collapses(curves, phi_c) -> list:
             fc = F.field_collapse(data, p0=[pc0, 0.3, 1.0] + [-1.0] * (len(data) - 1),
                                   n_boot=16)
             fc.extra["mu"] = [c[0] for c in cs]
+            notes = []
             if dropped:
-                fc.extra["note"] = (f"{dropped} points without positive f_rig and χ_rig "
-                                    "errors left out" + (
-                                        f", and μ = {', '.join(lost)} (fewer than 3 points "
-                                        "left)" if lost else ""))
+                notes.append(f"{dropped} points without positive f_rig and χ_rig errors left "
+                             "out" + (f", and μ = {', '.join(lost)} (fewer than 3 points "
+                                      "left)" if lost else ""))
+            if not F.collapses(fc.quality, fc.n):
+                notes.append(f"S = {fc.quality:.3g} on {fc.n} points: the curves do not "
+                             "collapse within their errors, so φ_c, β, γ and h are not "
+                             "measurements")
+            if notes:
+                fc.extra["note"] = "; ".join(notes)
             out.append(_tag(fc, g))
         except FIT_ERRORS as exc:
             out.append(_note("field_collapse", g, str(exc)))
@@ -280,9 +286,9 @@ def fit_rows(fits) -> list[dict]:
 
 def write_h5(path: str, rows: list[dict], results: dict, fits) -> None:
     """analysis/summary.h5: /points/<column> (points,) arrays; /pn/<k>/{n, P, P_err} with
-    attrs N, phi, stress, mu; /fits/<k> attrs name, group, note, status (chi_peak: ok or
-    no_peak) and one attr per parameter (value), <param>_err and, where there is an
-    interval, <param>_ci (lo, hi)."""
+    attrs N, phi, stress, mu; /fits/<k> attrs name, group, note, quality, n_points, status
+    (chi_peak: ok or no_peak) and one attr per parameter (value), <param>_err and, where
+    there is an interval, <param>_ci (lo, hi)."""
     with h5py.File(path, "w") as f:
         g = f.create_group("points")
         keys = sorted({k for r in rows for k in r})
@@ -305,6 +311,7 @@ def write_h5(path: str, rows: list[dict], results: dict, fits) -> None:
             e.attrs["group"] = fit.extra.get("group", "")
             e.attrs["note"] = fit.extra.get("note", "")
             e.attrs["quality"] = fit.quality
+            e.attrs["n_points"] = fit.n
             if "status" in fit.extra:
                 e.attrs["status"] = fit.extra["status"]
             for p, v in fit.params.items():

@@ -298,7 +298,13 @@ def field_collapse(curves, fit, outdir) -> list[str]:
     axes[0][1].set_ylabel(r"$\chi_{\rm rig}\, h^{\gamma/\Delta}$")
     for ax in axes[0]:
         ax.set_xlabel(r"$(\phi - \phi_c)\, h^{-1/\Delta}$")
-    axes[0][0].legend(frameon=False, title=rf"$\phi_c$={pc:.4f}, β={b:.2f}, γ={g:.2f}")
+    title = rf"$\phi_c$={pc:.4f}, β={b:.2f}, γ={g:.2f}"
+    if "quality" in fit:
+        from hpc_lfdem.analysis.fits import collapses
+        title += f", S = {fit['quality']:.3g}"
+        if not collapses(fit["quality"], int(fit.get("n_points", 0))):
+            title += "\nnot collapsed within the errors"
+    axes[0][0].legend(frameon=False, title=title)
     return save(fig, outdir, "field_collapse")
 
 

@@ -481,3 +481,11 @@ def test_field_collapse_on_curves_without_rigidity_stays_physical():
     f = fits.field_collapse(data, p0=[0.74, 0.3, 1.0, -1.0], n_boot=4)
     assert f.params["beta"] > 0 and f.params["gamma"] > 0 and abs(f.params["log_h1"]) <= 20
     assert f.quality > 1e-6, f.quality
+
+
+def test_collapses_threshold():
+    """S within 3 of its spread √(2/n) about 1 collapses; the Ising-in-a-field S = 3.18 on 50
+    points (docs/results.md) does not; no overlap never does."""
+    assert fits.collapses(1.0, 50) and fits.collapses(1.59, 50)
+    assert not fits.collapses(1.61, 50) and not fits.collapses(3.18, 50)
+    assert not fits.collapses(float("inf"), 0) and not fits.collapses(float("nan"), 10)

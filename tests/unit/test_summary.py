@@ -150,3 +150,22 @@ def test_every_study_figure_from_the_synthetic_study(tmp_path):
                  "field_collapse", "finite_size"):
         assert {name + ".png", name + ".pdf"} <= names, (name, sorted(names))
     assert all(os.path.getsize(p) > 5000 for p in paths)
+
+
+def test_a_field_collapse_outside_its_errors_says_so():
+    """Errors five times too small (as where corrections to scaling exceed them, the 2D
+    Ising model in a field): S ≫ 1, and the fit's note says the exponents are not
+    measurements; with the true errors the note is not there."""
+    rows, results = synthetic.study_rows(np.random.default_rng(0))
+    g = f"N=1000 sigma={synthetic.FIELD_STRESS:g}"
+    fine = [f for f in summary.fit_all(rows, results) if f.name == "field_collapse"
+            and f.extra["group"] == g]
+    assert len(fine) == 1 and "do not collapse" not in fine[0].extra.get("note", "")
+    for r in rows:
+        if r["N"] == 1000 and r["stress"] == synthetic.FIELD_STRESS:
+            r.update(f_rig_err=r["f_rig_err"] / 5, chi_rig_err=r["chi_rig_err"] / 5)
+    bad = [f for f in summary.fit_all(rows, results) if f.name == "field_collapse"
+           and f.extra["group"] == g]
+    assert len(bad) == 1 and bad[0].quality > 5
+    assert "do not collapse within their errors" in bad[0].extra["note"]
+    assert f"S = {bad[0].quality:.3g} on {bad[0].n} points" in bad[0].extra["note"]
