@@ -36,6 +36,17 @@ def measure(workdir: str) -> list[tuple]:
     return out
 
 
+def cost_table(rows) -> dict:
+    """(μ, σ, N) -> [(φ, mean steps per strain over the runs of that φ), ...] by φ. The
+    table of cost.py is one size's (N = 500): other sizes get entries of their own, never
+    averaged in. φ is rounded to 6 digits so that a computed φ meets its literal."""
+    runs = {}
+    for m, s, f, n, x in rows:
+        runs.setdefault((m, s, n), {}).setdefault(round(f, 6), []).append(x)
+    return {k: [(f, float(np.mean(xs))) for f, xs in sorted(v.items())]
+            for k, v in runs.items()}
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("workdirs", nargs="+")
@@ -45,14 +56,11 @@ def main(argv=None) -> int:
     lines = [f"# {' '.join(a.workdirs)}", f"{'mu':>6} {'sigma':>7} {'phi':>7} {'N':>6} "
              f"{'steps/strain':>13}"]
     lines += [f"{m:6g} {s:7g} {f:7.4f} {n:6d} {x:13.0f}" for m, s, f, n, x in rows]
-    runs = {}
-    for m, s, f, n, x in rows:
-        runs.setdefault((m, s, f), []).append(x)
-    table = {}
-    for (m, s, f), xs in runs.items():
-        table.setdefault((m, s), []).append(f"({f:g}, {np.mean(xs):.0f})")
+    table = cost_table(rows)
+    several = len({n for _, _, n in table}) > 1
     lines.append("# as cost.STEPS_PER_STRAIN (mean over the runs of a point):")
-    lines += [f"#   ({m!r}, {s!r}): ({', '.join(v)},)," for (m, s), v in table.items()]
+    lines += [f"#   ({m!r}, {s!r}): ({', '.join(f'({f:g}, {x:.0f})' for f, x in v)},),"
+              + (f"  # N = {n}" if several else "") for (m, s, n), v in table.items()]
     text = "\n".join(lines) + "\n"
     sys.stdout.write(text)
     if a.out:

@@ -4,12 +4,14 @@ T_c = 2/ln(1 + √2)) on which the collapse code of fits.py is checked. Without 
 Wolff's single-cluster moves. In a field, Swendsen–Wang sweeps with a ghost spin (the field
 is a bond of strength |H| from every spin to a ghost of the field's sign; clusters joined to
 the ghost take its sign, the others a random one). The single Wolff cluster flipped with
-the Metropolis probability of its field energy, used here before, is exact too, but in the
-scaling regime (ξ_H ~ H^{−8/15} well below L, H L^{15/8} ≫ 1) nearly every cluster it grows
-is too big to flip against the field: at L = 128, H = 0.002, t = +0.05 it still read
-m = 0.81 ± 0.01 from the all-up start after 2,000 sweeps' worth of moves, where
-Swendsen–Wang reads 0.162 ± 0.004 (τ ≈ 2 sweeps). Both algorithms are checked against exact enumeration of the
-4 × 4 lattice in tests/unit/test_ising.py."""
+the Metropolis probability of its field energy, used here before, is exact too, but on the
+infinite-volume side of the field scaling (ξ_H ≪ L, i.e. H L^{15/8} ≫ 1) nearly every
+cluster it grows is too big to flip against the field: at L = 128, H = 0.002, t = +0.05 it
+still read m = 0.81 ± 0.01 from the all-up start after 2,000 sweeps' worth of moves, where
+Swendsen–Wang reads 0.162 ± 0.004 (τ ≈ 2 sweeps). Wolff (no field) and Swendsen–Wang (in a
+field) are checked against exact results in tests/unit/test_ising.py: enumeration of the
+4 × 4 lattice, the transfer matrix of 5 × 5 and 6 × 6, and the critical isotherm at L = 64.
+"""
 from __future__ import annotations
 
 import math
@@ -201,15 +203,15 @@ def measure(L: int, temperatures, n_meas: int, seed: int = 0, connected: bool = 
     return res
 
 
-def field_scan(L: int, fields, n_meas: int, seed: int = 0, below: float = 0.2,
+def field_scan(L: int, fields, n_meas: int, seed: int = 0, below: float = 0.6,
                above: float = 1.5, n_t: int = 9) -> list[dict]:
     """One `measure` per field H (connected χ, n_meas sweeps), at n_t temperatures
-    T_c (1 + t) with t from
-    −below to +above times H^{1/Δ} = H^{8/15} (the field's scaling window), each field's
-    grid shifted by its own fraction of the spacing (unaligned, as fits.field_collapse's
-    checks need). Below T_c the window is kept short: Onsager's m has an effective exponent
-    d ln m / d ln(T_c − T) of 0.114 at t = −0.05 and 0.102 at −0.1 (corrections to scaling
-    that a collapse would read as β)."""
+    T_c (1 + t) with t from −below to +above times H^{1/Δ} = H^{8/15} (the field's scaling
+    window), each field's grid shifted by its own fraction of the spacing (unaligned, as
+    fits.field_collapse's checks need; the first field's by half a spacing down). The low-T
+    side carries the largest corrections to scaling: Onsager's zero-field m has an effective
+    exponent d ln m / d ln(T_c − T) of 0.114 at t = −0.05 and 0.102 at −0.1, which a
+    collapse reads as β (docs/results.md)."""
     out = []
     grid = np.linspace(-below, above, n_t)
     for k, h in enumerate(fields):

@@ -50,3 +50,61 @@ def test_cluster_monte_carlo_matches_exact_enumeration(temperature, field, per_s
 def test_per_sweep_in_a_field_is_refused():
     with pytest.raises(ValueError, match="per_sweep"):
         ising.magnetisation_series(L, 2.5, 10, field=0.1, per_sweep=True)
+
+
+def _transfer(side, temperature, field):
+    """(⟨M/N⟩, N var(M/N)) of the side × side periodic lattice from the row transfer matrix
+    (2^side row states): ln Z(h), h = H/T, and its first two derivatives in h by central
+    differences (⟨M⟩ and var M)."""
+    rows = ((np.arange(2**side)[:, None] >> np.arange(side)) & 1) * 2 - 1
+    k = 1.0 / temperature
+
+    def ln_z(h):
+        w = k * (rows * np.roll(rows, 1, axis=1)).sum(axis=1) + h * rows.sum(axis=1)
+        log_t = k * (rows @ rows.T) + 0.5 * (w[:, None] + w[None, :])   # symmetric
+        c = log_t.max()
+        lam = np.linalg.eigvalsh(np.exp(log_t - c))
+        top = np.abs(lam).max()
+        return side * (c + np.log(top)) + np.log(np.sum((lam / top) ** side))
+
+    h, d = field / temperature, 1e-4
+    lo, mid, hi = ln_z(h - d), ln_z(h), ln_z(h + d)
+    n = side * side
+    return (hi - lo) / (2 * d) / n, (hi - 2 * mid + lo) / d**2 / n
+
+
+def test_transfer_matrix_matches_enumeration():
+    """The transfer matrix of the next test against the 4 × 4 enumeration above."""
+    for temperature, field in ((2.5, 0.1), (2.0, -0.05)):
+        got, want = _transfer(L, temperature, field), _exact(temperature, field)
+        assert got == pytest.approx(want, rel=1e-6)
+
+
+@pytest.mark.parametrize("side,temperature,field", [
+    (5, 2.5, 0.1), (5, 2.3, 0.02), (6, 2.0, -0.05), (6, 2.4, 0.0)])
+def test_cluster_monte_carlo_matches_the_transfer_matrix(side, temperature, field):
+    """5 × 5 and 6 × 6 (the 4 × 4 torus is a special graph, the 4-cube, where x + 2 ≡ x − 2):
+    ⟨M/N⟩ and N var(M/N) in a field (Swendsen–Wang), N ⟨(M/N)²⟩ without one (Wolff). A
+    helical wrap instead of the torus's is not seen here (pulls ≤ 3.2 at seven (T, H)):
+    the two lattices have nearly the same thermodynamics."""
+    s = ising.magnetisation_series(side, temperature, 200_000, seed=11, field=field)
+    n = side * side
+    mean, var = _transfer(side, temperature, field)
+    if field:
+        e, v = statistics.mean_error(s), statistics.variance_error(s)
+        assert abs(e.value - mean) < 4 * e.error, (e.value, e.error, mean)
+        assert abs(n * v.value - var) < 4 * n * v.error, (n * v.value, var)
+    else:                                     # ⟨M⟩ = 0: var M = ⟨M²⟩
+        e = statistics.mean_error(s**2)
+        assert abs(n * e.value - var) < 4 * n * e.error, (n * e.value, var)
+
+
+def test_critical_isotherm_at_L64():
+    """At T_c, H = 0.01, L = 64 (ξ_H ≈ 4.5 ≪ L: the regime where the single Wolff cluster
+    in a field, the sampler before Swendsen–Wang, barely moves; it read 0.794 ± 0.006):
+    m = 1.0590 (H/T_c)^{1/15} = 0.7376 (Fonseca and Zamolodchikov's amplitude in lattice
+    units), within 0.012 (corrections to scaling and 5 of the 2000-sweep errors)."""
+    s = ising.magnetisation_series(64, ising.T_C, 2000, seed=3, field=0.01)
+    e = statistics.mean_error(s)
+    assert abs(e.value - 1.0590 * (0.01 / ising.T_C) ** (1 / 15)) < 0.012, (e.value, e.error)
+    assert e.error < 0.004

@@ -2,6 +2,7 @@
 strain 0.1), then what its parts promise: finished points skipped, jammed points recorded,
 the Python quickstart of the README."""
 import csv
+import importlib.util
 import json
 import os
 import shutil
@@ -67,7 +68,7 @@ def test_steps_per_strain_script(mini, tmp_path):
         want = (run.snapshots[-1].step - run.snapshots[k].step) / (g[-1] - g[k])
     got = [float(r[4]) for r in rows if float(r[0]) == p.mu and float(r[2]) == p.phi]
     assert got == [pytest.approx(want, abs=0.5)] and want > 0
-    # a point seen twice (two seeds, two workspaces) is one entry of the cost table, the mean
+    # a point seen twice (two seeds, two workspaces) is one entry of the cost table
     out = subprocess.run([sys.executable, script, mini, mini], check=True,
                          capture_output=True, text=True).stdout
     rows2 = [r for r in out.splitlines() if r and not r.startswith("#")][1:]
@@ -75,6 +76,18 @@ def test_steps_per_strain_script(mini, tmp_path):
     entry = [r for r in out.splitlines() if r.startswith(f"#   ({p.mu!r}, {p.stress!r})")]
     assert len(entry) == 1 and entry[0].count(f"({p.phi:g}, ") == 1
     assert f"({p.phi:g}, {want:.0f})" in entry[0]
+
+
+def test_cost_table_averages_the_runs_of_a_point_and_keeps_sizes_apart():
+    spec = importlib.util.spec_from_file_location(
+        "steps_per_strain", os.path.join(HERE, "..", "..", "scripts", "steps_per_strain.py"))
+    mod = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(mod)
+    rows = [(1.0, 100.0, 0.78, 500, 30000.0), (1.0, 100.0, 0.7 + 0.08, 500, 40000.0),
+            (1.0, 100.0, 0.76, 500, 9000.0), (1.0, 100.0, 0.78, 2000, 70000.0)]
+    table = mod.cost_table(rows)
+    assert table[(1.0, 100.0, 500)] == [(0.76, 9000.0), (0.78, 35000.0)]
+    assert table[(1.0, 100.0, 2000)] == [(0.78, 70000.0)]
 
 
 def test_finished_points_are_skipped(mini):
