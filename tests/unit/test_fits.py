@@ -383,6 +383,37 @@ def test_ising_finite_size_collapse_more_statistics():
     f = fits.finite_size_collapse(data, p0=STARTS, n_boot=40)
     _check_ising(f)
 
+@pytest.mark.slow
+def test_ising_field_collapse_approaches_the_exact_exponents():
+    """The field collapse on the 2D Ising model in a field (Swendsen–Wang, ising.field_scan;
+    ~35 min on one core, nearly all of it L = 256): its corrections to scaling shrink as
+    the fields do (docs/results.md). Fields 0.02–0.005 at L = 64 give β ≈ 0.108, S ≈ 3;
+    fields ten times smaller at L = 256 (ξ_H ≤ 22 lattice spacings) must give a smaller S,
+    β at most half as far from 1/8, and T_c, γ, Δ and the scaling fields within two errors,
+    β within three (what is left of the correction). Seed 2028 gave, at L = 256: S = 2.15,
+    pulls T_c +1.6 (for φ_c = −T_c), β −2.7, γ +0.5, Δ +0.3, log h +0.2, −0.1 (the
+    thresholds were set after that run); seed 2029 was fixed before it was run."""
+    from hpc_lfdem.analysis import ising
+    truth = dict(phi_c=-ising.T_C, beta=ising.BETA, gamma=ising.GAMMA,
+                 Delta=ising.BETA + ising.GAMMA)
+
+    def collapse(L, fields, sweeps):
+        data = ising.field_scan(L, fields, sweeps, seed=2029)
+        for d in data:
+            d["phi"] = -d["T"]
+        f = fits.field_collapse(data, p0=[-ising.T_C, 0.3, 1.0] + [-1.0] * (len(fields) - 1))
+        want = dict(truth, **{f"log_h{j}": math.log(h / fields[0])
+                              for j, h in enumerate(fields[1:], 1)})
+        return f, {k: (f.params[k] - v) / f.errors[k] for k, v in want.items()}
+
+    coarse, _ = collapse(64, [0.02, 0.01, 0.005], 10_000)
+    fine, pulls = collapse(256, [0.002, 0.001, 0.0005], 4000)
+    assert fine.quality < coarse.quality, (fine.quality, coarse.quality)
+    assert abs(fine.params["beta"] - ising.BETA) < 0.5 * abs(coarse.params["beta"] - ising.BETA)
+    assert abs(pulls["beta"]) < 3, pulls
+    assert all(abs(v) < 2 for k, v in pulls.items() if k != "beta"), pulls
+
+
 def test_redraw_keeps_the_m_chi_correlation():
     """m and χ from the same snapshots: the bootstrap redraws them with m_chi_corr (0.9 here,
     4000 points: the sample correlation has sd ~0.003), independently without it."""
