@@ -57,10 +57,11 @@ def main(argv=None) -> int:
              f"{'steps/strain':>13}"]
     lines += [f"{m:6g} {s:7g} {f:7.4f} {n:6d} {x:13.0f}" for m, s, f, n, x in rows]
     table = cost_table(rows)
-    several = len({n for _, _, n in table}) > 1
-    lines.append("# as cost.STEPS_PER_STRAIN (mean over the runs of a point):")
+    lines.append("# as cost.STEPS_PER_STRAIN (mean over the runs of a point; its table is "
+                 "N = 500's, other sizes are marked):")
     lines += [f"#   ({m!r}, {s!r}): ({', '.join(f'({f:g}, {x:.0f})' for f, x in v)},),"
-              + (f"  # N = {n}" if several else "") for (m, s, n), v in table.items()]
+              + (f"  # N = {n}, not the table's size" if n != 500 else "")
+              for (m, s, n), v in table.items()]
     text = "\n".join(lines) + "\n"
     sys.stdout.write(text)
     if a.out:

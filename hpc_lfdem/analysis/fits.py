@@ -577,10 +577,14 @@ def collapse_quality(sets, master: str = "line") -> tuple[float, int]:
 
 def collapses(quality: float, n: int) -> bool:
     """Whether a collapse's S on n points is within what its errors allow: S ≤ 1 + 3√(2/n)
-    (S ≈ 1 with a spread of about √(2/n) when the curves collapse within their errors). On
-    the 2D Ising model in a field S was 3–16 on 50 points while the exponents were 4–116
-    errors off (corrections to scaling, docs/results.md); on the synthetic field data it
-    stays near 1."""
+    (S ≈ 1 with a spread of about √(2/n) when the curves collapse within their errors; a
+    reviewer's simulated perfect collapses with the straight-line master curve had a spread
+    1.1–1.35 times that, so the test fires falsely in 1–2.5 % of them). Above it the data
+    do not collapse within their errors (a misfit such as corrections to scaling, errors too
+    small, or points too sparse for the interpolated master curve on precise data). On the
+    2D Ising model in a field S was 2.2–16 on 50 points while β was 2.7–116 errors off
+    (docs/results.md); on the synthetic field data it stays near 1. One-sided: S ≪ 1
+    (errors too large) passes."""
     return bool(n > 0 and np.isfinite(quality) and quality <= 1.0 + 3.0 * math.sqrt(2.0 / n))
 
 

@@ -174,9 +174,10 @@ def _field_collapses(curves, phi_c) -> list:
                              "out" + (f", and μ = {', '.join(lost)} (fewer than 3 points "
                                       "left)" if lost else ""))
             if not F.collapses(fc.quality, fc.n):
-                notes.append(f"S = {fc.quality:.3g} on {fc.n} points: the curves do not "
-                             "collapse within their errors, so φ_c, β, γ and h are not "
-                             "measurements")
+                notes.append(f"S = {fc.quality:.3g} on {fc.n} points exceeds what the errors "
+                             "allow (a misfit such as corrections to scaling, errors too "
+                             "small, or points too sparse for the master curve): φ_c, β, γ "
+                             "and h are not measurements")
             if notes:
                 fc.extra["note"] = "; ".join(notes)
             out.append(_tag(fc, g))

@@ -302,8 +302,9 @@ def field_collapse(curves, fit, outdir) -> list[str]:
     if "quality" in fit:
         from hpc_lfdem.analysis.fits import collapses
         title += f", S = {fit['quality']:.3g}"
-        if not collapses(fit["quality"], int(fit.get("n_points", 0))):
-            title += "\nnot collapsed within the errors"
+        # summary.h5 files written before n_points was stored give no verdict
+        if "n_points" in fit and not collapses(fit["quality"], int(fit["n_points"])):
+            title += "\nS beyond what the errors allow"
     axes[0][0].legend(frameon=False, title=title)
     return save(fig, outdir, "field_collapse")
 

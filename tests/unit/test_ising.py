@@ -55,7 +55,7 @@ def test_per_sweep_in_a_field_is_refused():
 def _transfer(side, temperature, field):
     """(⟨M/N⟩, N var(M/N)) of the side × side periodic lattice from the row transfer matrix
     (2^side row states): ln Z(h), h = H/T, and its first two derivatives in h by central
-    differences (⟨M⟩ and var M)."""
+    differences (⟨M⟩ and var M; relative errors ~1e-8 and ~1e-7)."""
     rows = ((np.arange(2**side)[:, None] >> np.arange(side)) & 1) * 2 - 1
     k = 1.0 / temperature
 
@@ -67,10 +67,12 @@ def _transfer(side, temperature, field):
         top = np.abs(lam).max()
         return side * (c + np.log(top)) + np.log(np.sum((lam / top) ** side))
 
-    h, d = field / temperature, 1e-4
-    lo, mid, hi = ln_z(h - d), ln_z(h), ln_z(h + d)
+    h, d1, d2 = field / temperature, 1e-5, 1e-4     # steps: truncation against round-off
     n = side * side
-    return (hi - lo) / (2 * d) / n, (hi - 2 * mid + lo) / d**2 / n
+    mid = ln_z(h)
+    first = (ln_z(h + d1) - ln_z(h - d1)) / (2 * d1)
+    second = (ln_z(h + d2) - 2 * mid + ln_z(h - d2)) / d2**2
+    return first / n, second / n
 
 
 def test_transfer_matrix_matches_enumeration():

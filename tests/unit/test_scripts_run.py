@@ -57,3 +57,9 @@ def test_ising_field_collapse_runs(tmp_path):
     out = run("ising_field_collapse.py", "--L", "16", "--fields", "0.1,0.05", "--sweeps",
               "300", "--boot", "2", tmp_path=tmp_path)
     assert "phi_c" in out and "log_h1" in out and "pull" in out
+
+
+def test_ising_variance_coverage_runs(tmp_path):
+    out = run("ising_variance_coverage.py", "--L", "8", "--sweeps", "200", "--series", "5",
+              tmp_path=tmp_path)
+    assert "within 1 error" in out and "median error" in out

@@ -160,12 +160,20 @@ def test_a_field_collapse_outside_its_errors_says_so():
     g = f"N=1000 sigma={synthetic.FIELD_STRESS:g}"
     fine = [f for f in summary.fit_all(rows, results) if f.name == "field_collapse"
             and f.extra["group"] == g]
-    assert len(fine) == 1 and "do not collapse" not in fine[0].extra.get("note", "")
+    assert len(fine) == 1 and "errors allow" not in fine[0].extra.get("note", "")
     for r in rows:
         if r["N"] == 1000 and r["stress"] == synthetic.FIELD_STRESS:
             r.update(f_rig_err=r["f_rig_err"] / 5, chi_rig_err=r["chi_rig_err"] / 5)
     bad = [f for f in summary.fit_all(rows, results) if f.name == "field_collapse"
            and f.extra["group"] == g]
     assert len(bad) == 1 and bad[0].quality > 5
-    assert "do not collapse within their errors" in bad[0].extra["note"]
+    assert "exceeds what the errors allow" in bad[0].extra["note"]
     assert f"S = {bad[0].quality:.3g} on {bad[0].n} points" in bad[0].extra["note"]
+    # with a point left out as well, both notes
+    lowest = min((r for r in rows if r["N"] == 1000 and r["stress"] == synthetic.FIELD_STRESS),
+                 key=lambda r: (r["mu"], r["phi"]))
+    lowest.update(f_rig=0.0, f_rig_err=0.0, chi_rig=0.0, chi_rig_err=0.0)
+    both = [f for f in summary.fit_all(rows, results) if f.name == "field_collapse"
+            and f.extra["group"] == g]
+    assert both[0].extra["note"].startswith("1 points without positive f_rig and χ_rig "
+                                            "errors left out; S = ")
