@@ -386,7 +386,7 @@ def test_ising_finite_size_collapse_more_statistics():
 @pytest.mark.slow
 def test_ising_field_collapse_approaches_the_exact_exponents():
     """The field collapse on the 2D Ising model in a field (Swendsen–Wang, ising.field_scan;
-    ~25 min on one core, nearly all of it L = 256): β moves towards 1/8 as the fields shrink
+    14–25 min on one core, nearly all of it L = 256): β moves towards 1/8 as the fields shrink
     (docs/results.md). Fields 0.02–0.005 at L = 64 give β ≈ 0.108; fields ten times smaller
     at L = 256 (ξ_H ≈ 22 lattice spacings at T_c for the smallest) must give β at most half
     as far from 1/8. Tolerances on the rest, not pulls: at L = 256 S is still above what the
@@ -395,7 +395,8 @@ def test_ising_field_collapse_approaches_the_exact_exponents():
     0.004 off), γ and Δ within 0.1, the log h within 0.1. Seeds: 2028 gave the numbers in
     docs/results.md; 2029, fixed before its run, passed the β check (the pull checks then
     in the test failed, above); these tolerances were set after both, and seed 2030 was
-    fixed before it was run."""
+    fixed before it was run. It passed (14 min beside other work): β 0.1038 at L = 64,
+    0.1195 ± 0.0020 at L = 256, where T_c was 0.0001 off, γ 0.032, Δ 0.037, log h ≤ 0.001."""
     from hpc_lfdem.analysis import ising
     truth = dict(phi_c=-ising.T_C, beta=ising.BETA, gamma=ising.GAMMA,
                  Delta=ising.BETA + ising.GAMMA)
