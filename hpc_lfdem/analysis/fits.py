@@ -582,7 +582,7 @@ def collapses(quality: float, n: int) -> bool:
     1.1–1.35 times that, so the test fires falsely in 1–2.5 % of them). Above it the data
     do not collapse within their errors (a misfit such as corrections to scaling, errors too
     small, or points too sparse for the interpolated master curve on precise data). On the
-    2D Ising model in a field S was 2.2–16 on 50 points while β was 2.7–116 errors off
+    2D Ising model in a field S was 2.1–16 on 50 points while β was 2.7–116 errors off
     (docs/results.md); on the synthetic field data it stays near 1. One-sided: S ≪ 1
     (errors too large) passes."""
     return bool(n > 0 and np.isfinite(quality) and quality <= 1.0 + 3.0 * math.sqrt(2.0 / n))
