@@ -24,14 +24,13 @@ BETA, GAMMA, NU = 0.125, 1.75, 1.0
 
 
 @numba.njit(cache=True)
-def _move(flat, L, p_add, stack, members):
+def _move(flat, L, p_add, stack):
     """One Wolff cluster move: (change of the total magnetisation, cluster size)."""
     n = L * L
     s0 = np.random.randint(n)
     sign = flat[s0]
     flat[s0] = -sign
     stack[0] = s0
-    members[0] = s0
     top = 1
     size = 1
     while top > 0:
@@ -51,7 +50,6 @@ def _move(flat, L, p_add, stack, members):
                 flat[nb] = -sign
                 stack[top] = nb
                 top += 1
-                members[size] = nb
                 size += 1
     return -2 * sign * size, size
 
@@ -135,7 +133,6 @@ def _wolff(spins, temperature, n_therm, n_meas, seed, per_sweep):
     n = L * L
     p_add = 1.0 - math.exp(-2.0 / temperature)
     stack = np.empty(n, np.int64)
-    members = np.empty(n, np.int64)
     m = np.empty(n_meas)
     flat = spins.ravel()
     total = 0
@@ -143,18 +140,18 @@ def _wolff(spins, temperature, n_therm, n_meas, seed, per_sweep):
         total += flat[k]
     grown = 0
     for it in range(n_therm):
-        dm, size = _move(flat, L, p_add, stack, members)
+        dm, size = _move(flat, L, p_add, stack)
         total += dm
         grown += size
     per = 1
     if per_sweep:
         per = max(1, int(round(n * n_therm / max(grown, 1))))
         for it in range(n_therm * per):
-            dm, size = _move(flat, L, p_add, stack, members)
+            dm, size = _move(flat, L, p_add, stack)
             total += dm
     for it in range(n_meas):
         for j in range(per):
-            dm, size = _move(flat, L, p_add, stack, members)
+            dm, size = _move(flat, L, p_add, stack)
             total += dm
         m[it] = total / n
     return m
