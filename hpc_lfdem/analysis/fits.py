@@ -584,8 +584,18 @@ def collapses(quality: float, n: int) -> bool:
     small, or points too sparse for the interpolated master curve on precise data). On the
     2D Ising model in a field S was 2.1–16 on 50 points while β was 2.7–116 errors off
     (docs/results.md); on the synthetic field data it stays near 1. One-sided: S ≪ 1
-    (errors too large) passes."""
+    (errors too large) passes; overfits() is the other side."""
     return bool(n > 0 and np.isfinite(quality) and quality <= 1.0 + 3.0 * math.sqrt(2.0 / n))
+
+
+def overfits(quality: float, n: int) -> bool:
+    """Whether a collapse's S on n points is too small for its errors: S < 1 − 3√(2/n), the
+    mirror of collapses(). The points scatter about the master curve less than their errors
+    say (errors overestimated, or points correlated with each other, as points sharing
+    configurations), so the collapse's bootstrap intervals, which resample within those
+    errors, are too wide. Fitting the few parameters lowers S by about their number over n,
+    well inside the margin; below n = 19 the bound is negative and nothing is flagged."""
+    return bool(n > 0 and np.isfinite(quality) and quality < 1.0 - 3.0 * math.sqrt(2.0 / n))
 
 
 def joint_quality(groups: dict, master: str = "line") -> tuple[float, int]:

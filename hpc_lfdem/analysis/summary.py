@@ -178,6 +178,10 @@ def _field_collapses(curves, phi_c) -> list:
                              "allow (a misfit such as corrections to scaling, errors too "
                              "small, or points too sparse for the master curve): φ_c, β, γ "
                              "and h are not measurements")
+            elif F.overfits(fc.quality, fc.n):
+                notes.append(f"S = {fc.quality:.3g} on {fc.n} points is below what the errors "
+                             "allow (errors overestimated, or points correlated): the "
+                             "intervals of φ_c, β, γ and h are too wide")
             if notes:
                 fc.extra["note"] = "; ".join(notes)
             out.append(_tag(fc, g))

@@ -298,15 +298,23 @@ def field_collapse(curves, fit, outdir) -> list[str]:
     axes[0][1].set_ylabel(r"$\chi_{\rm rig}\, h^{\gamma/\Delta}$")
     for ax in axes[0]:
         ax.set_xlabel(r"$(\phi - \phi_c)\, h^{-1/\Delta}$")
-    title = rf"$\phi_c$={pc:.4f}, β={b:.2f}, γ={g:.2f}"
-    if "quality" in fit:
-        from hpc_lfdem.analysis.fits import collapses
-        title += f", S = {fit['quality']:.3g}"
-        # summary.h5 files written before n_points was stored give no verdict
-        if "n_points" in fit and not collapses(fit["quality"], int(fit["n_points"])):
-            title += "\nS beyond what the errors allow"
-    axes[0][0].legend(frameon=False, title=title)
+    axes[0][0].legend(frameon=False, title=collapse_title(fit))
     return save(fig, outdir, "field_collapse")
+
+
+def collapse_title(fit) -> str:
+    """The field collapse's legend title: its parameters, S, and S's verdict where the fit
+    stored its number of points (summary.h5 files written before it was stored get none)."""
+    title = rf"$\phi_c$={fit['phi_c']:.4f}, β={fit['beta']:.2f}, γ={fit['gamma']:.2f}"
+    if "quality" not in fit:
+        return title
+    from hpc_lfdem.analysis.fits import collapses, overfits
+    title += f", S = {fit['quality']:.3g}"
+    if "n_points" in fit and not collapses(fit["quality"], int(fit["n_points"])):
+        title += "\nS beyond what the errors allow"
+    elif "n_points" in fit and overfits(fit["quality"], int(fit["n_points"])):
+        title += "\nS below what the errors allow"
+    return title
 
 
 def finite_size(curves, phi_c, fit, outdir, title="") -> list[str]:

@@ -527,3 +527,13 @@ def test_collapses_threshold():
     assert fits.collapses(1.0, 50) and fits.collapses(1.59, 50)
     assert not fits.collapses(1.61, 50) and not fits.collapses(3.18, 50)
     assert not fits.collapses(float("inf"), 0) and not fits.collapses(float("nan"), 10)
+
+
+def test_overfits_threshold():
+    """The mirror of collapses(): S below 1 − 3√(2/n) is flagged (0.40 on 50 points), S ≈ 1
+    and S above 1 are not, and below n = 19 nothing is (the bound is negative)."""
+    assert not fits.overfits(1.0, 50) and not fits.overfits(0.41, 50)
+    assert fits.overfits(0.39, 50) and fits.overfits(0.04, 50)
+    assert not fits.overfits(5.0, 50) and not fits.overfits(0.0, 18)
+    assert fits.overfits(0.0, 19)
+    assert not fits.overfits(float("nan"), 50) and not fits.overfits(0.1, 0)

@@ -12,13 +12,19 @@ from hpc_lfdem.analysis import ising, statistics
 L = 4
 
 
-def _exact(temperature, field):
-    """(⟨m⟩, N var m) by enumeration; m = M/N, or |M|/N without a field."""
-    n = L * L
+def _exact(temperature, field, side=L, helical=False):
+    """(⟨m⟩, N var m) by enumeration of the side × side torus; m = M/N, or |M|/N without a
+    field. helical: the lattice whose rows are joined end to start (site s bonds to s + 1
+    and s + side, mod N), the usual wrong wrap."""
+    n = side * side
     states = ((np.arange(2**n)[:, None] >> np.arange(n)) & 1) * 2 - 1     # (2^n, n)
-    grid = states.reshape(-1, L, L)
-    bonds = (grid * np.roll(grid, 1, axis=1)).sum(axis=(1, 2)) + \
-        (grid * np.roll(grid, 1, axis=2)).sum(axis=(1, 2))
+    if helical:
+        bonds = (states * np.roll(states, 1, axis=1)).sum(axis=1) + \
+            (states * np.roll(states, side, axis=1)).sum(axis=1)
+    else:
+        grid = states.reshape(-1, side, side)
+        bonds = (grid * np.roll(grid, 1, axis=1)).sum(axis=(1, 2)) + \
+            (grid * np.roll(grid, 1, axis=2)).sum(axis=(1, 2))
     mag = states.sum(axis=1)
     energy = -bonds - field * mag
     w = np.exp(-(energy - energy.min()) / temperature)
@@ -45,6 +51,23 @@ def test_cluster_monte_carlo_matches_exact_enumeration(temperature, field, per_s
         half = _exact(temperature, field / 2)
         assert abs(e.value - half[0]) > 8 * e.error or abs(L * L * v.value - half[1]) > \
             8 * L * L * v.error
+
+
+@pytest.mark.parametrize("temperature,field,per_sweep,n", [
+    (2.3, 0.0, False, 400_000), (2.3, 0.0, True, 400_000), (2.0, 0.02, False, 1_500_000)])
+def test_the_lattice_is_a_torus(temperature, field, per_sweep, n):
+    """On the 3 × 3 lattice the torus and the helical wrap differ by 6–9 % in N var m (by
+    1 % or less at L ≥ 4, which the test above cannot see): the simulation matches the
+    torus within 4 errors and is more than 7 away from the helix (seen: 9–15)."""
+    s = ising.magnetisation_series(3, temperature, n, seed=11, field=field,
+                                   per_sweep=per_sweep)
+    e, v = statistics.mean_error(s), statistics.variance_error(s)
+    pulls = {}
+    for helical in (False, True):
+        mean, var = _exact(temperature, field, side=3, helical=helical)
+        pulls[helical] = ((e.value - mean) / e.error, (9 * v.value - var) / (9 * v.error))
+    assert max(map(abs, pulls[False])) < 4, pulls
+    assert max(map(abs, pulls[True])) > 7, pulls
 
 
 def test_per_sweep_in_a_field_is_refused():

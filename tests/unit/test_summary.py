@@ -10,6 +10,7 @@ import numpy as np
 import pytest
 
 from hpc_lfdem.analysis import summary, synthetic
+from hpc_lfdem.figures import plots
 
 T = synthetic.STUDY_TRUTH
 K = 3    # errors: ~25 checks, at 2 errors one seed in three would fail by chance
@@ -169,6 +170,28 @@ def test_a_field_collapse_outside_its_errors_says_so():
     assert len(bad) == 1 and bad[0].quality > 5
     assert "exceeds what the errors allow" in bad[0].extra["note"]
     assert f"S = {bad[0].quality:.3g} on {bad[0].n} points" in bad[0].extra["note"]
+    # errors five times too large: S ≪ 1, and the note says the intervals are too wide
+    for r in rows:
+        if r["N"] == 1000 and r["stress"] == synthetic.FIELD_STRESS:
+            r.update(f_rig_err=r["f_rig_err"] * 25, chi_rig_err=r["chi_rig_err"] * 25)
+    wide = [f for f in summary.fit_all(rows, results) if f.name == "field_collapse"
+            and f.extra["group"] == g]
+    assert len(wide) == 1 and wide[0].quality < 0.2, wide[0].quality
+    assert "below what the errors allow" in wide[0].extra["note"]
+    assert "are not measurements" not in wide[0].extra["note"]
+    title = plots.collapse_title(dict(wide[0].params, quality=wide[0].quality,
+                                      n_points=wide[0].n))
+    assert title.endswith("S below what the errors allow")
+    assert "errors allow" not in plots.collapse_title(dict(wide[0].params,
+                                                           quality=wide[0].quality))
+    assert plots.collapse_title(dict(bad[0].params, quality=bad[0].quality,
+                                     n_points=bad[0].n)).endswith("S beyond what the errors allow")
+    assert "errors allow" not in plots.collapse_title(dict(fine[0].params,
+                                                           quality=fine[0].quality,
+                                                           n_points=fine[0].n))
+    for r in rows:
+        if r["N"] == 1000 and r["stress"] == synthetic.FIELD_STRESS:
+            r.update(f_rig_err=r["f_rig_err"] / 25, chi_rig_err=r["chi_rig_err"] / 25)
     # with a point left out as well, both notes
     lowest = min((r for r in rows if r["N"] == 1000 and r["stress"] == synthetic.FIELD_STRESS),
                  key=lambda r: (r["mu"], r["phi"]))
