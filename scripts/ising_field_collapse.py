@@ -12,7 +12,7 @@ import argparse
 import math
 import time
 
-from hpc_lfdem.analysis import fits, ising
+from hpc_lfdem.analysis import ising
 
 
 def main():
@@ -29,15 +29,9 @@ def main():
     fields = [float(x) for x in a.fields.split(",")]
     t0 = time.time()
     data = ising.field_scan(a.L, fields, a.sweeps, seed=a.seed, below=a.below, above=a.above)
-    for d in data:
-        d["phi"] = -d["T"]                       # φ − φ_c = T_c − T
     print(f"# L = {a.L}, H = {fields}, {a.sweeps} sweeps per temperature, seed {a.seed}, "
           f"t from −{a.below} to +{a.above} × H^(8/15); Monte Carlo {time.time() - t0:.0f} s")
-    f = fits.field_collapse(data, p0=[-ising.T_C, 0.3, 1.0] + [-1.0] * (len(fields) - 1),
-                            n_boot=a.boot)
-    truth = dict(phi_c=-ising.T_C, beta=ising.BETA, gamma=ising.GAMMA,
-                 Delta=ising.BETA + ising.GAMMA,
-                 **{f"log_h{j}": math.log(h / fields[0]) for j, h in enumerate(fields[1:], 1)})
+    f, truth = ising.field_collapse(data, fields, n_boot=a.boot)
     print(f"# S = {f.quality:.3g} on {f.n} points")
     print(f"{'param':>8} {'estimate':>10} {'error':>8} {'68% interval':>22} {'truth':>9} "
           f"{'pull':>6}")

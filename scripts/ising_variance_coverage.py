@@ -5,6 +5,10 @@ variances, the median error, and the fractions within one and two errors of thei
 The numbers in docs/results.md (the Ising field-collapse section) came from
 
     python scripts/ising_variance_coverage.py --L 32 --sweeps 2000 --t -0.02 --field 0.01
+
+With --seeds k each measurement is k independent series combined as `study analyze`
+combines a point's seeds (statistics.combine_seeds: equal weights, the error at least the
+scatter between the seeds).
 """
 import argparse
 
@@ -19,18 +23,28 @@ def main(argv=None) -> int:
     ap.add_argument("--sweeps", type=int, default=2000)
     ap.add_argument("--t", type=float, default=-0.02, help="T = T_c (1 + t)")
     ap.add_argument("--field", type=float, default=0.01)
-    ap.add_argument("--series", type=int, default=200)
+    ap.add_argument("--series", type=int, default=200, help="number of measurements")
+    ap.add_argument("--seeds", type=int, default=1, help="series per measurement")
     a = ap.parse_args(argv)
+    if a.seeds < 1:
+        ap.error(f"--seeds must be at least 1, got {a.seeds}")
     val, err, mean, mean_err = (np.empty(a.series) for _ in range(4))
     for k in range(a.series):
-        s = ising.magnetisation_series(a.L, ising.T_C * (1 + a.t), a.sweeps, seed=k + 1,
-                                       field=a.field)
-        v, e = statistics.variance_error(s), statistics.mean_error(s)
-        val[k], err[k], mean[k], mean_err[k] = v.value, v.error, e.value, e.error
+        ests = []
+        for j in range(a.seeds):
+            s = ising.magnetisation_series(a.L, ising.T_C * (1 + a.t), a.sweeps,
+                                           seed=k * a.seeds + j + 1, field=a.field)
+            ests.append((statistics.variance_error(s), statistics.mean_error(s)))
+        same = np.ones(a.seeds)
+        val[k], err[k], _ = statistics.combine_seeds([v.value for v, _ in ests],
+                                                     [v.error for v, _ in ests], same)
+        mean[k], mean_err[k], _ = statistics.combine_seeds([e.value for _, e in ests],
+                                                           [e.error for _, e in ests], same)
     pull = (val - val.mean()) / err
     lo, hi = np.percentile(val, [15.87, 84.13])
     skew = np.mean((val - val.mean())**3) / val.std()**3
-    print(f"# L = {a.L}, t = {a.t}, H = {a.field}, {a.sweeps} sweeps, {a.series} series")
+    print(f"# L = {a.L}, t = {a.t}, H = {a.field}, {a.sweeps} sweeps, {a.series} "
+          f"measurements of {a.seeds} series")
     print(f"variance: spread {val.std(ddof=1):.4g} (16-84 % half-width {(hi - lo) / 2:.4g}), "
           f"median error {np.median(err):.4g}, ratio {np.median(err) / val.std(ddof=1):.3f}, "
           f"skewness {skew:.2f}")

@@ -216,3 +216,17 @@ def field_scan(L: int, fields, n_meas: int, seed: int = 0, below: float = 0.6,
         t = (grid + shift) * float(h) ** (8.0 / 15.0)
         out.append(measure(L, T_C * (1.0 + t), n_meas, seed=seed * 100 + k, field=h))
     return out
+
+
+def field_collapse(scan: list[dict], fields, n_boot: int = 16):
+    """fits.field_collapse on a field_scan, with temperature as φ (φ − φ_c ↔ T_c − T: m
+    grows below T_c as f_rig does above φ_c) and H as h(μ), started from T_c, β = 0.3,
+    γ = 1 and log h = −1. Returns (the fit, the exact values of its parameters: φ_c = −T_c,
+    β, γ, Δ and log h_j = ln(H_j / H_1))."""
+    from hpc_lfdem.analysis import fits
+    data = [dict(d, phi=-d["T"]) for d in scan]
+    fit = fits.field_collapse(data, p0=[-T_C, 0.3, 1.0] + [-1.0] * (len(fields) - 1),
+                              n_boot=n_boot)
+    truth = dict(phi_c=-T_C, beta=BETA, gamma=GAMMA, Delta=BETA + GAMMA,
+                 **{f"log_h{j}": math.log(h / fields[0]) for j, h in enumerate(fields[1:], 1)})
+    return fit, truth

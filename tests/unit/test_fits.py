@@ -398,16 +398,9 @@ def test_ising_field_collapse_approaches_the_exact_exponents():
     fixed before it was run. It passed (14 min beside other work): β 0.1038 at L = 64,
     0.1195 ± 0.0020 at L = 256, where T_c was 0.0001 off, γ 0.032, Δ 0.037, log h ≤ 0.001."""
     from hpc_lfdem.analysis import ising
-    truth = dict(phi_c=-ising.T_C, beta=ising.BETA, gamma=ising.GAMMA,
-                 Delta=ising.BETA + ising.GAMMA)
 
     def collapse(L, fields, sweeps):
-        data = ising.field_scan(L, fields, sweeps, seed=2030)
-        for d in data:
-            d["phi"] = -d["T"]
-        f = fits.field_collapse(data, p0=[-ising.T_C, 0.3, 1.0] + [-1.0] * (len(fields) - 1))
-        want = dict(truth, **{f"log_h{j}": math.log(h / fields[0])
-                              for j, h in enumerate(fields[1:], 1)})
+        f, want = ising.field_collapse(ising.field_scan(L, fields, sweeps, seed=2030), fields)
         print(f"L = {L}: S = {f.quality:.3g} on {f.n}; " + ", ".join(
             f"{k} {f.params[k]:.4f} ± {f.errors[k]:.4f} (truth {v:.4f})"
             for k, v in want.items()))

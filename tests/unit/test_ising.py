@@ -133,3 +133,16 @@ def test_critical_isotherm_at_L64():
     e = statistics.mean_error(s)
     assert abs(e.value - 1.0590 * (0.01 / ising.T_C) ** (1 / 15)) < 0.012, (e.value, e.error)
     assert e.error < 0.004
+
+
+def test_field_collapse_maps_temperature_to_phi():
+    """ising.field_collapse fits φ = −T (the scan is left as it was) and returns the exact
+    values: φ_c = −T_c, β = 1/8, γ = 7/4, Δ = 15/8, log h_j = ln(H_j / H_1)."""
+    fields = [0.1, 0.05]
+    scan = ising.field_scan(8, fields, 300, seed=3)
+    fit, truth = ising.field_collapse(scan, fields, n_boot=0)
+    assert all("phi" not in d for d in scan)
+    assert truth == pytest.approx(dict(phi_c=-ising.T_C, beta=0.125, gamma=1.75,
+                                       Delta=1.875, log_h1=np.log(0.5)))
+    assert set(truth) <= set(fit.params)
+    assert -ising.T_C - 0.5 < fit.params["phi_c"] < -ising.T_C + 0.5, fit.params

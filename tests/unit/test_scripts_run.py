@@ -61,5 +61,5 @@ def test_ising_field_collapse_runs(tmp_path):
 
 def test_ising_variance_coverage_runs(tmp_path):
     out = run("ising_variance_coverage.py", "--L", "8", "--sweeps", "200", "--series", "5",
-              tmp_path=tmp_path)
-    assert "within 1 error" in out and "median error" in out
+              "--seeds", "2", tmp_path=tmp_path)
+    assert "within 1 error" in out and "median error" in out and "of 2 series" in out
