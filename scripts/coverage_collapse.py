@@ -49,7 +49,7 @@ def main():
         sys.exit(2)
     names = list(synthetic.FIELD_TRUTH)
     truth = np.array(list(synthetic.FIELD_TRUTH.values()))
-    est, err = [], []
+    est, err, quality = [], [], []
     t0 = time.time()
     for s in range(a.first_seed, a.first_seed + a.seeds):
         data, _ = synthetic.field_data(np.random.default_rng(s), a.noise, a.points, a.aligned,
@@ -61,6 +61,7 @@ def main():
                                 redraw_about=a.redraw_about)
         est.append([f.params[k] for k in names])
         err.append([f.errors[k] for k in names])
+        quality.append((f.quality, f.n, f.extra["corr2"]))
     est, err = np.array(est), np.array(err)
     n = a.seeds
     print(f"{vars(a)}  {time.time() - t0:.0f} s")
@@ -78,10 +79,19 @@ def main():
     allp = np.abs((est - truth) / err)
     print(f"all     cover 1σ {np.mean(allp < 1):.3f}  2σ {np.mean(allp < 2):.3f}  "
           f"mean pull² {np.mean(allp**2):.2f} (t: {(a.boot - 1) / (a.boot - 3):.2f})")
+    q = np.array([v for v, _, _ in quality])
+    npts = int(np.median([c for _, c, _ in quality]))
+    print(f"S on ~{npts} points: median {np.median(q):.3f}, 5–95 % {np.percentile(q, 5):.3f}"
+          f"–{np.percentile(q, 95):.3f} (√(2/n) = {math.sqrt(2 / npts):.3f}); flagged as "
+          f"not collapsing {np.mean([not fits.collapses(*x) for x in quality]):.3f}, as "
+          f"overfitting {np.mean([fits.overfits(*x) for x in quality]):.3f} (⟨ρ²⟩ "
+          f"{np.mean([x[2] for x in quality]):.2f}; with √(2/n) alone "
+          f"{np.mean([not fits.collapses(v, c) for v, c, _ in quality]):.3f} and "
+          f"{np.mean([fits.overfits(v, c) for v, c, _ in quality]):.3f})")
     if a.json:
         with open(a.json, "w") as fh:
             json.dump(dict(args=vars(a), names=names, truth=truth.tolist(),
-                           est=est.tolist(), err=err.tolist()), fh)
+                           est=est.tolist(), err=err.tolist(), quality=quality), fh)
 
 
 if __name__ == "__main__":

@@ -310,9 +310,12 @@ def collapse_title(fit) -> str:
         return title
     from hpc_lfdem.analysis.fits import collapses, overfits
     title += f", S = {fit['quality']:.3g}"
-    if "n_points" in fit and not collapses(fit["quality"], int(fit["n_points"])):
+    if "n_points" not in fit:
+        return title
+    n, c2 = int(fit["n_points"]), float(fit.get("corr2", 0.0))
+    if not collapses(fit["quality"], n, c2):
         title += "\nS beyond what the errors allow"
-    elif "n_points" in fit and overfits(fit["quality"], int(fit["n_points"])):
+    elif overfits(fit["quality"], n, c2):
         title += "\nS below what the errors allow"
     return title
 

@@ -520,6 +520,10 @@ def test_collapses_threshold():
     assert fits.collapses(1.0, 50) and fits.collapses(1.59, 50)
     assert not fits.collapses(1.61, 50) and not fits.collapses(3.18, 50)
     assert not fits.collapses(float("inf"), 0) and not fits.collapses(float("nan"), 10)
+    # m and χ errors correlated with ρ: the spread of S is √(1 + ρ²) wider
+    assert fits.collapses(1.61, 50, corr2=0.81) and fits.collapses(1.80, 50, corr2=0.81)
+    assert not fits.collapses(1.82, 50, corr2=0.81)
+    assert fits.collapses(1.61, 50, corr2=float("nan")) is False       # nan counts as 0
 
 
 def test_overfits_threshold():
@@ -530,3 +534,17 @@ def test_overfits_threshold():
     assert not fits.overfits(5.0, 50) and not fits.overfits(0.0, 18)
     assert fits.overfits(0.0, 19)
     assert not fits.overfits(float("nan"), 50) and not fits.overfits(0.1, 0)
+    assert not fits.overfits(0.39, 50, corr2=0.81) and not fits.overfits(0.2, 50, corr2=0.81)
+    assert fits.overfits(0.18, 50, corr2=0.81)
+
+
+def test_collapse_spread_with_correlated_pairs():
+    """_s_spread against simulation: S of n/2 pairs of unit Gaussians correlated with ρ
+    (the m and χ terms of one point) has spread √(2(1 + ρ²)/n)."""
+    rng = np.random.default_rng(4)
+    n, rho = 100, 0.9
+    a = rng.standard_normal((20000, n // 2))
+    b = rho * a + math.sqrt(1 - rho**2) * rng.standard_normal(a.shape)
+    s = (np.sum(a**2, axis=1) + np.sum(b**2, axis=1)) / n
+    assert np.std(s) == pytest.approx(fits._s_spread(n, rho**2), rel=0.03)
+    assert np.std(s) > 1.25 * fits._s_spread(n, 0.0)

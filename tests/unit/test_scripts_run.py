@@ -49,7 +49,7 @@ def test_other_benchmarks_run(script, args, tmp_path):
 def test_coverage_collapse_runs(tmp_path):
     out = run("coverage_collapse.py", "--seeds", "2", "--boot", "4", "--corr", "0.5",
               "--json", str(tmp_path / "c.json"), tmp_path=tmp_path)
-    assert "phi_c" in out and "cover 1σ" in out
+    assert "phi_c" in out and "cover 1σ" in out and "as overfitting" in out
     assert (tmp_path / "c.json").stat().st_size > 0
 
 

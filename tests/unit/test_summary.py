@@ -106,9 +106,14 @@ def test_fit_all_without_a_peak_gives_no_phi_c(tmp_path):
     summary.write_h5(str(tmp_path / "summary.h5"), rows, results, fits)
     with h5py.File(str(tmp_path / "summary.h5")) as f:
         a = [dict(e.attrs) for e in f["fits"].values() if e.attrs["name"] == "chi_peak"]
+        fc = [dict(e.attrs) for e in f["fits"].values() if e.attrs["name"] == "field_collapse"
+              and "beta" in e.attrs]
     assert sum(x["status"] == "no_peak" for x in a) == 3
     assert sum("phi_c" in x and math.isfinite(x["phi_c"]) for x in a) == 6
     assert all(len(x["phi_c_ci"]) == 2 for x in a if "phi_c" in x)
+    want = [x.extra["corr2"] for x in fits if x.name == "field_collapse" and x.params]
+    assert fc and sorted(x["corr2"] for x in fc) == pytest.approx(sorted(want))
+    assert all(x["n_points"] > 0 for x in fc)
 
 
 def test_flow_states_from_the_flow_curve_slope():
@@ -162,6 +167,9 @@ def test_a_field_collapse_outside_its_errors_says_so():
     fine = [f for f in summary.fit_all(rows, results) if f.name == "field_collapse"
             and f.extra["group"] == g]
     assert len(fine) == 1 and "errors allow" not in fine[0].extra.get("note", "")
+    rho = [r["f_chi_corr"] for r in rows if r["N"] == 1000
+           and r["stress"] == synthetic.FIELD_STRESS]
+    assert fine[0].extra["corr2"] == pytest.approx(np.mean(np.square(rho)), rel=0.05)
     for r in rows:
         if r["N"] == 1000 and r["stress"] == synthetic.FIELD_STRESS:
             r.update(f_rig_err=r["f_rig_err"] / 5, chi_rig_err=r["chi_rig_err"] / 5)
