@@ -592,11 +592,11 @@ def collapses(quality: float, n: int, corr2: float = 0.0) -> bool:
     curve, 146 points) S was 0.74–1.18 (5–95 %) uncorrelated, none flagged, and 0.66–1.25
     with ρ = 0.9 (a spread 1.13 times the widened one), where √(2/n) alone flagged 2 % as
     not collapsing and 3.5 % as overfitting, the widened spread 1 % and none
-    (scripts/coverage_collapse.py --seeds 200 --boot 4 [--corr 0.9]). Above it the data do not collapse within their errors (a misfit such as
-    corrections to scaling, errors too small, or points too sparse for the interpolated
-    master curve on precise data). On the 2D Ising model in a field S was 2.1–16 on 50
-    points while β was 2.7–116 errors off (docs/results.md). One-sided: overfits() is the
-    other side."""
+    (scripts/coverage_collapse.py --seeds 200 --boot 4 [--corr 0.9]). Above it the data do
+    not collapse within their errors (a misfit such as corrections to scaling, errors too
+    small, or points too sparse for the interpolated master curve on precise data). On the
+    2D Ising model in a field S was 2.1–16 on 50 points while β was 2.7–116 errors off
+    (docs/results.md). One-sided: overfits() is the other side."""
     return bool(n > 0 and np.isfinite(quality) and quality <= 1.0 + 3.0 * _s_spread(n, corr2))
 
 

@@ -292,9 +292,10 @@ def fit_rows(fits) -> list[dict]:
 
 def write_h5(path: str, rows: list[dict], results: dict, fits) -> None:
     """analysis/summary.h5: /points/<column> (points,) arrays; /pn/<k>/{n, P, P_err} with
-    attrs N, phi, stress, mu; /fits/<k> attrs name, group, note, quality, n_points, corr2 (field collapse), status
-    (chi_peak: ok or no_peak) and one attr per parameter (value), <param>_err and, where
-    there is an interval, <param>_ci (lo, hi)."""
+    attrs N, phi, stress, mu; /fits/<k> attrs name, group, note, quality, n_points, corr2
+    (field collapse: ⟨ρ²⟩ of its m–χ correlations), status (chi_peak: ok or no_peak) and
+    one attr per parameter (value), <param>_err and, where there is an interval, <param>_ci
+    (lo, hi)."""
     with h5py.File(path, "w") as f:
         g = f.create_group("points")
         keys = sorted({k for r in rows for k in r})
