@@ -63,3 +63,32 @@ def test_ising_variance_coverage_runs(tmp_path):
     out = run("ising_variance_coverage.py", "--L", "8", "--sweeps", "200", "--series", "5",
               "--seeds", "2", tmp_path=tmp_path)
     assert "within 1 error" in out and "median error" in out and "of 2 series" in out
+
+
+def test_combine_points_fits_tables_of_separate_studies(tmp_path):
+    """Two tables (the synthetic study split by N) give the φ_c of fit_all on all rows, and
+    the finite-size figure; a point in both tables is refused."""
+    import numpy as np
+
+    from hpc_lfdem.analysis import summary, synthetic
+    from hpc_lfdem.study import POINT_COLUMNS
+    rows, _ = synthetic.study_rows(np.random.default_rng(0))
+    rows = [r for r in rows if r["stress"] == synthetic.STUDY_STRESS and r["mu"] == 1.0]
+    sizes = sorted({r["N"] for r in rows})
+    assert len(sizes) >= 2
+    cols = [c for c in POINT_COLUMNS if c in rows[0]]
+    small, large = tmp_path / "a.csv", tmp_path / "b.csv"
+    summary.write_csv(str(small), [r for r in rows if r["N"] == sizes[0]], cols)
+    summary.write_csv(str(large), [r for r in rows if r["N"] != sizes[0]], cols)
+    out = run("combine_points.py", str(small), str(large), "--out", str(tmp_path / "o"),
+              tmp_path=tmp_path)
+    want = [f for f in summary.fit_all(rows, {}) if f.name == "chi_peak" and f.params]
+    assert want
+    for f in want:
+        assert f"φ_c = {f.params['phi_c']:.4f} ± {f.errors['phi_c']:.4f}" in out, out
+    assert (tmp_path / "o" / "finite_size.png").stat().st_size > 0
+    assert (tmp_path / "o" / "fits.csv").stat().st_size > 0
+    bad = subprocess.run([sys.executable, str(ROOT / "scripts" / "combine_points.py"),
+                          str(small), str(small), "--out", str(tmp_path / "p")],
+                         capture_output=True, text=True, cwd=tmp_path)
+    assert bad.returncode == 2 and "more than one table" in bad.stderr
