@@ -61,7 +61,7 @@ def main():
                                 redraw_about=a.redraw_about)
         est.append([f.params[k] for k in names])
         err.append([f.errors[k] for k in names])
-        quality.append((f.quality, f.n, f.extra["corr2"]))
+        quality.append((f.quality, f.n, f.extra["boot_quality"]))
     est, err = np.array(est), np.array(err)
     n = a.seeds
     print(f"{vars(a)}  {time.time() - t0:.0f} s")
@@ -81,17 +81,18 @@ def main():
           f"mean pull² {np.mean(allp**2):.2f} (t: {(a.boot - 1) / (a.boot - 3):.2f})")
     q = np.array([v for v, _, _ in quality])
     npts = int(np.median([c for _, c, _ in quality]))
+    null = np.array([fits._null(b) or (np.nan, np.nan) for _, _, b in quality])
     print(f"S on ~{npts} points: median {np.median(q):.3f}, 5–95 % {np.percentile(q, 5):.3f}"
-          f"–{np.percentile(q, 95):.3f} (√(2/n) = {math.sqrt(2 / npts):.3f}); flagged as "
-          f"not collapsing {np.mean([not fits.collapses(*x) for x in quality]):.3f}, as "
-          f"overfitting {np.mean([fits.overfits(*x) for x in quality]):.3f} (⟨ρ²⟩ "
-          f"{np.mean([x[2] for x in quality]):.2f}; with √(2/n) alone "
-          f"{np.mean([not fits.collapses(v, c) for v, c, _ in quality]):.3f} and "
-          f"{np.mean([fits.overfits(v, c) for v, c, _ in quality]):.3f})")
+          f"–{np.percentile(q, 95):.3f}, sd {q.std(ddof=1):.3f} (√(2/n) = "
+          f"{math.sqrt(2 / npts):.3f}); replicas' S: mean {np.nanmean(null[:, 0]):.3f}, sd "
+          f"{np.nanmean(null[:, 1]):.3f}; flagged as not collapsing "
+          f"{np.mean([fits.collapses(v, b) is False for v, _, b in quality]):.3f}, as "
+          f"overfitting {np.mean([bool(fits.overfits(v, b)) for v, _, b in quality]):.3f}")
     if a.json:
         with open(a.json, "w") as fh:
             json.dump(dict(args=vars(a), names=names, truth=truth.tolist(),
-                           est=est.tolist(), err=err.tolist(), quality=quality), fh)
+                           est=est.tolist(), err=err.tolist(),
+                           quality=[[v, c, list(map(float, b))] for v, c, b in quality]), fh)
 
 
 if __name__ == "__main__":

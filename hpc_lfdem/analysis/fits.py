@@ -575,40 +575,47 @@ def collapse_quality(sets, master: str = "line") -> tuple[float, int]:
     return (total / count if count else float("inf")), int(count)
 
 
-def _s_spread(n: int, corr2: float) -> float:
-    """The spread of S about 1 on n points that collapse within their errors: √(2/n), times
-    √(1 + ⟨ρ²⟩) when the m and χ points come in pairs whose errors correlate with ρ (the two
-    halves of a pair's term are then not independent; ρ = 1 would count each pair twice)."""
-    c2 = float(corr2) if np.isfinite(corr2) else 0.0
-    return math.sqrt(2.0 * (1.0 + min(max(c2, 0.0), 1.0)) / n)
+MIN_NULL_REPLICAS = 8     # fewer bootstrap replicas give no verdict on S
 
 
-def collapses(quality: float, n: int, corr2: float = 0.0) -> bool:
-    """Whether a collapse's S on n points is within what its errors allow: S ≤ 1 + 3 s, s the
-    spread of S for a collapse within its errors (√(2/n), widened by corr2 = ⟨ρ²⟩ of
-    the m–χ error correlations: _s_spread). A reviewer's simulated perfect collapses with
-    the straight-line master curve had a spread 1.1–1.35 times √(2/n), so the test fires
-    falsely in 1–2.5 % of them; on 200 synthetic field data sets (interpolated master
-    curve, 146 points) S was 0.74–1.18 (5–95 %) uncorrelated, none flagged, and 0.66–1.25
-    with ρ = 0.9 (a spread 1.13 times the widened one), where √(2/n) alone flagged 2 % as
-    not collapsing and 3.5 % as overfitting, the widened spread 1 % and none
-    (scripts/coverage_collapse.py --seeds 200 --boot 4 [--corr 0.9]). Above it the data do
-    not collapse within their errors (a misfit such as corrections to scaling, errors too
-    small, or points too sparse for the interpolated master curve on precise data). On the
-    2D Ising model in a field S was 2.1–16 on 50 points while β was 2.7–116 errors off
-    (docs/results.md). One-sided: overfits() is the other side."""
-    return bool(n > 0 and np.isfinite(quality) and quality <= 1.0 + 3.0 * _s_spread(n, corr2))
+def _null(boot_quality):
+    """(mean, standard deviation) of the replicas' S, or None with too few of them."""
+    q = np.asarray(boot_quality if boot_quality is not None else [], float)
+    q = q[np.isfinite(q) & (q < 1e29)]
+    if q.size < MIN_NULL_REPLICAS:
+        return None
+    return float(q.mean()), float(q.std(ddof=1))
 
 
-def overfits(quality: float, n: int, corr2: float = 0.0) -> bool:
-    """Whether a collapse's S on n points is too small for its errors: S < 1 − 3 s, the
-    mirror of collapses(). The points scatter about the master curve less than their errors
-    say (errors overestimated, or points correlated with each other, as points sharing
-    configurations), so the collapse's bootstrap intervals, which resample within those
-    errors, are too wide. Fitting the few parameters lowers S by about their number over n,
-    well inside the margin; below n = 19 (38 with ρ = 1) the bound is negative and nothing is
-    flagged."""
-    return bool(n > 0 and np.isfinite(quality) and quality < 1.0 - 3.0 * _s_spread(n, corr2))
+def collapses(quality: float, boot_quality) -> bool | None:
+    """Whether a collapse's S is within what its errors allow: S ≤ mean + 3 sd of the S of
+    its bootstrap replicas (fit.extra['boot_quality']: data redrawn within their errors and
+    m–χ correlation about the fitted collapse, each collapsed again), a parametric-bootstrap
+    test of the fit. The null S is not 1 ± √(2/n): the fit lowers it (0.92–0.95 on the
+    synthetic field data, 146 points), and the shared neighbours of the master curve and
+    the m–χ correlation widen it (1.36 and 1.46 times √(2/n) at ρ = 0 and 0.9, a
+    reviewer's 100 fitted data sets); the replicas carry all three. None with fewer than
+    MIN_NULL_REPLICAS replicas (no verdict). Above it the data do not collapse within their
+    errors (a misfit such as corrections to scaling, errors too small, or points too sparse
+    for the interpolated master curve on precise data). On the 2D Ising model in a field S
+    was 2.1–16 on 50 points while β was 2.7–116 errors off (docs/results.md). overfits() is
+    the other side."""
+    null = _null(boot_quality)
+    if null is None:
+        return None
+    return bool(np.isfinite(quality) and quality <= null[0] + 3.0 * null[1])
+
+
+def overfits(quality: float, boot_quality) -> bool | None:
+    """Whether a collapse's S is too small for its errors: S < mean − 3 sd of its replicas'
+    S, the mirror of collapses(). The points scatter about the master curve less than their
+    errors say (errors overestimated, or points correlated with each other, as points
+    sharing configurations), so the collapse's bootstrap intervals, which resample within
+    those errors, are too wide. None without enough replicas."""
+    null = _null(boot_quality)
+    if null is None:
+        return None
+    return bool(np.isfinite(quality) and quality < null[0] - 3.0 * null[1])
 
 
 def joint_quality(groups: dict, master: str = "line") -> tuple[float, int]:
@@ -745,8 +752,15 @@ def collapse(make_groups, p0, steps, names, data=None, n_boot: int = 0, resample
             if redraw_about == "master" else data
         # full initial steps and a restart: a small simplex at the optimum would stay near
         # it and understate the spread
-        boots = np.array([_minimise(objective_on(resample(base, rng)), best, steps)
-                          for _ in range(n_boot)])
+        boots, quals = [], []
+        for _ in range(n_boot):
+            f_rep = objective_on(resample(base, rng))
+            boots.append(_minimise(f_rep, best, steps))
+            quals.append(f_rep(boots[-1]))
+        boots = np.array(boots)
+        # S of each replica at its own optimum: the spread S has when the data are the
+        # fitted collapse plus their stated noise (collapses, overfits)
+        fit.extra["boot_quality"] = np.array(quals)
         fit.extra["boot_base"] = redraw_about
         fit.extra["curvature"] = dict(fit.errors)
         for j, nm in enumerate(names):
@@ -944,10 +958,6 @@ def field_collapse(data, p0, steps=None, n_boot: int = 16, seed: int = 0,
         lo, hi = np.percentile(d, [15.865, 84.135])
         fit.ci["Delta"] = (float(lo), float(hi))
         fit.errors["Delta"] = float(np.std(d, ddof=1))
-    # ⟨ρ²⟩ of the m–χ error correlations, for the spread of S (collapses, overfits)
-    rho = np.concatenate([np.broadcast_to(np.asarray(e.get("m_chi_corr", 0.0), float),
-                                          np.shape(e["phi"])) for e in data])
-    fit.extra["corr2"] = float(np.mean(np.nan_to_num(rho) ** 2)) if rho.size else 0.0
     fit.name = "field_collapse"
     return fit
 

@@ -173,16 +173,18 @@ def _field_collapses(curves, phi_c) -> list:
                 notes.append(f"{dropped} points without positive f_rig and χ_rig errors left "
                              "out" + (f", and μ = {', '.join(lost)} (fewer than 3 points "
                                       "left)" if lost else ""))
-            c2 = fc.extra["corr2"]
-            if not F.collapses(fc.quality, fc.n, c2):
+            bq = fc.extra.get("boot_quality")
+            nl = F._null(bq)
+            null = f" (its replicas: {nl[0]:.3g} ± {nl[1]:.2g})" if nl else ""
+            if F.collapses(fc.quality, bq) is False:
                 notes.append(f"S = {fc.quality:.3g} on {fc.n} points exceeds what the errors "
-                             "allow (a misfit such as corrections to scaling, errors too "
-                             "small, or points too sparse for the master curve): φ_c, β, γ "
-                             "and h are not measurements")
-            elif F.overfits(fc.quality, fc.n, c2):
+                             f"allow{null} (a misfit such as corrections to scaling, errors "
+                             "too small, or points too sparse for the master curve): φ_c, "
+                             "β, γ and h are not measurements")
+            elif F.overfits(fc.quality, bq):
                 notes.append(f"S = {fc.quality:.3g} on {fc.n} points is below what the errors "
-                             "allow (errors overestimated, or points correlated): the "
-                             "intervals of φ_c, β, γ and h are too wide")
+                             f"allow{null} (errors overestimated, or points correlated): "
+                             "the intervals of φ_c, β, γ and h are too wide")
             if notes:
                 fc.extra["note"] = "; ".join(notes)
             out.append(_tag(fc, g))
@@ -292,8 +294,8 @@ def fit_rows(fits) -> list[dict]:
 
 def write_h5(path: str, rows: list[dict], results: dict, fits) -> None:
     """analysis/summary.h5: /points/<column> (points,) arrays; /pn/<k>/{n, P, P_err} with
-    attrs N, phi, stress, mu; /fits/<k> attrs name, group, note, quality, n_points, corr2
-    (field collapse: ⟨ρ²⟩ of its m–χ correlations), status (chi_peak: ok or no_peak) and
+    attrs N, phi, stress, mu; /fits/<k> attrs name, group, note, quality, n_points,
+    boot_quality (field collapse: its replicas' S), status (chi_peak: ok or no_peak) and
     one attr per parameter (value), <param>_err and, where there is an interval, <param>_ci
     (lo, hi)."""
     with h5py.File(path, "w") as f:
@@ -328,5 +330,5 @@ def write_h5(path: str, rows: list[dict], results: dict, fits) -> None:
                     e.attrs[p + "_ci"] = np.asarray(fit.ci[p], float)
             if "mu" in fit.extra:
                 e.attrs["mu"] = np.asarray(fit.extra["mu"], float)
-            if "corr2" in fit.extra:
-                e.attrs["corr2"] = fit.extra["corr2"]
+            if "boot_quality" in fit.extra:
+                e.attrs["boot_quality"] = np.asarray(fit.extra["boot_quality"], float)

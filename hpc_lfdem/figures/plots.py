@@ -304,18 +304,16 @@ def field_collapse(curves, fit, outdir) -> list[str]:
 
 def collapse_title(fit) -> str:
     """The field collapse's legend title: its parameters, S, and S's verdict where the fit
-    stored its number of points (summary.h5 files written before it was stored get none)."""
+    stored its replicas' S (summary.h5 files written before they were stored get none)."""
     title = rf"$\phi_c$={fit['phi_c']:.4f}, β={fit['beta']:.2f}, γ={fit['gamma']:.2f}"
     if "quality" not in fit:
         return title
     from hpc_lfdem.analysis.fits import collapses, overfits
     title += f", S = {fit['quality']:.3g}"
-    if "n_points" not in fit:
-        return title
-    n, c2 = int(fit["n_points"]), float(fit.get("corr2", 0.0))
-    if not collapses(fit["quality"], n, c2):
+    bq = fit.get("boot_quality")
+    if collapses(fit["quality"], bq) is False:
         title += "\nS beyond what the errors allow"
-    elif overfits(fit["quality"], n, c2):
+    elif overfits(fit["quality"], bq):
         title += "\nS below what the errors allow"
     return title
 

@@ -401,7 +401,9 @@ def test_ising_field_collapse_approaches_the_exact_exponents():
 
     def collapse(L, fields, sweeps):
         f, want = ising.field_collapse(ising.field_scan(L, fields, sweeps, seed=2030), fields)
-        print(f"L = {L}: S = {f.quality:.3g} on {f.n}; " + ", ".join(
+        nl = fits._null(f.extra["boot_quality"]) or (math.nan, math.nan)
+        print(f"L = {L}: S = {f.quality:.3g} on {f.n} (replicas {nl[0]:.3g} ± {nl[1]:.2g}, "
+              f"collapses: {fits.collapses(f.quality, f.extra['boot_quality'])}); " + ", ".join(
             f"{k} {f.params[k]:.4f} ± {f.errors[k]:.4f} (truth {v:.4f})"
             for k, v in want.items()))
         return f, {k: f.params[k] - v for k, v in want.items()}
@@ -514,37 +516,28 @@ def test_field_collapse_on_curves_without_rigidity_stays_physical():
     assert f.quality > 1e-6, f.quality
 
 
-def test_collapses_threshold():
-    """S within 3 of its spread √(2/n) about 1 collapses; the Ising-in-a-field S = 3.18 on 50
-    points (docs/results.md) does not; no overlap never does."""
-    assert fits.collapses(1.0, 50) and fits.collapses(1.59, 50)
-    assert not fits.collapses(1.61, 50) and not fits.collapses(3.18, 50)
-    assert not fits.collapses(float("inf"), 0) and not fits.collapses(float("nan"), 10)
-    # m and χ errors correlated with ρ: the spread of S is √(1 + ρ²) wider
-    assert fits.collapses(1.61, 50, corr2=0.81) and fits.collapses(1.80, 50, corr2=0.81)
-    assert not fits.collapses(1.82, 50, corr2=0.81)
-    assert fits.collapses(1.61, 50, corr2=float("nan")) is False       # nan counts as 0
+def test_collapse_verdict_against_its_replicas():
+    """S is judged against its bootstrap replicas' S (mean ± 3 sd); fewer than
+    MIN_NULL_REPLICAS replicas (or failed ones) give no verdict."""
+    null = 1.0 + 0.1 * np.linspace(-1.5, 1.5, 16)          # mean 1, sd 0.099
+    sd = np.std(null, ddof=1)
+    assert fits.collapses(1.0, null) and fits.collapses(1.0 + 2.9 * sd, null)
+    assert fits.collapses(1.0 + 3.1 * sd, null) is False and fits.collapses(np.inf, null) is False
+    assert fits.overfits(1.0 - 3.1 * sd, null) and not fits.overfits(1.0 - 2.9 * sd, null)
+    assert not fits.overfits(5.0, null)
+    assert fits.collapses(1.0, null[:7]) is None and fits.overfits(0.0, None) is None
+    failed = np.concatenate([null[:7], np.full(9, 1e30)])      # _minimise's failure value
+    assert fits.collapses(1.0, failed) is None
 
 
-def test_overfits_threshold():
-    """The mirror of collapses(): S below 1 − 3√(2/n) is flagged (0.40 on 50 points), S ≈ 1
-    and S above 1 are not, and below n = 19 nothing is (the bound is negative)."""
-    assert not fits.overfits(1.0, 50) and not fits.overfits(0.41, 50)
-    assert fits.overfits(0.39, 50) and fits.overfits(0.04, 50)
-    assert not fits.overfits(5.0, 50) and not fits.overfits(0.0, 18)
-    assert fits.overfits(0.0, 19)
-    assert not fits.overfits(float("nan"), 50) and not fits.overfits(0.1, 0)
-    assert not fits.overfits(0.39, 50, corr2=0.81) and not fits.overfits(0.2, 50, corr2=0.81)
-    assert fits.overfits(0.18, 50, corr2=0.81)
-
-
-def test_collapse_spread_with_correlated_pairs():
-    """_s_spread against simulation: S of n/2 pairs of unit Gaussians correlated with ρ
-    (the m and χ terms of one point) has spread √(2(1 + ρ²)/n)."""
-    rng = np.random.default_rng(4)
-    n, rho = 100, 0.9
-    a = rng.standard_normal((20000, n // 2))
-    b = rho * a + math.sqrt(1 - rho**2) * rng.standard_normal(a.shape)
-    s = (np.sum(a**2, axis=1) + np.sum(b**2, axis=1)) / n
-    assert np.std(s) == pytest.approx(fits._s_spread(n, rho**2), rel=0.03)
-    assert np.std(s) > 1.25 * fits._s_spread(n, 0.0)
+def test_collapse_verdict_on_synthetic_field_data():
+    """With their true errors the synthetic field data collapse and do not overfit; with
+    errors five times too small S is beyond its replicas, five times too large below."""
+    data, _ = synthetic.field_data(np.random.default_rng(5), 0.02, 25, False, 0.9)
+    for scale, high, low in ((1.0, False, False), (0.2, True, False), (5.0, False, True)):
+        d = [dict(e, m_err=e["m_err"] * scale, chi_err=e["chi_err"] * scale) for e in data]
+        f = fits.field_collapse(d, FIELD_P0, n_boot=16)
+        assert f.extra["boot_quality"].shape == (16,)
+        assert (fits.collapses(f.quality, f.extra["boot_quality"]) is False) == high, \
+            (scale, f.quality, f.extra["boot_quality"])
+        assert fits.overfits(f.quality, f.extra["boot_quality"]) == low, (scale, f.quality)

@@ -111,9 +111,10 @@ def test_fit_all_without_a_peak_gives_no_phi_c(tmp_path):
     assert sum(x["status"] == "no_peak" for x in a) == 3
     assert sum("phi_c" in x and math.isfinite(x["phi_c"]) for x in a) == 6
     assert all(len(x["phi_c_ci"]) == 2 for x in a if "phi_c" in x)
-    want = [x.extra["corr2"] for x in fits if x.name == "field_collapse" and x.params]
-    assert fc and sorted(x["corr2"] for x in fc) == pytest.approx(sorted(want))
-    assert all(x["n_points"] > 0 for x in fc)
+    want = [x.extra["boot_quality"] for x in fits if x.name == "field_collapse" and x.params]
+    assert fc and len(fc) == len(want)
+    assert sorted(tuple(x["boot_quality"]) for x in fc) == sorted(tuple(w) for w in want)
+    assert all(x["n_points"] > 0 and len(x["boot_quality"]) == 16 for x in fc)
 
 
 def test_flow_states_from_the_flow_curve_slope():
@@ -167,9 +168,6 @@ def test_a_field_collapse_outside_its_errors_says_so():
     fine = [f for f in summary.fit_all(rows, results) if f.name == "field_collapse"
             and f.extra["group"] == g]
     assert len(fine) == 1 and "errors allow" not in fine[0].extra.get("note", "")
-    rho = [r["f_chi_corr"] for r in rows if r["N"] == 1000
-           and r["stress"] == synthetic.FIELD_STRESS]
-    assert fine[0].extra["corr2"] == pytest.approx(np.mean(np.square(rho)), rel=0.05)
     for r in rows:
         if r["N"] == 1000 and r["stress"] == synthetic.FIELD_STRESS:
             r.update(f_rig_err=r["f_rig_err"] / 5, chi_rig_err=r["chi_rig_err"] / 5)
@@ -187,16 +185,14 @@ def test_a_field_collapse_outside_its_errors_says_so():
     assert len(wide) == 1 and wide[0].quality < 0.2, wide[0].quality
     assert "below what the errors allow" in wide[0].extra["note"]
     assert "are not measurements" not in wide[0].extra["note"]
-    title = plots.collapse_title(dict(wide[0].params, quality=wide[0].quality,
-                                      n_points=wide[0].n))
-    assert title.endswith("S below what the errors allow")
-    assert "errors allow" not in plots.collapse_title(dict(wide[0].params,
-                                                           quality=wide[0].quality))
-    assert plots.collapse_title(dict(bad[0].params, quality=bad[0].quality,
-                                     n_points=bad[0].n)).endswith("S beyond what the errors allow")
-    assert "errors allow" not in plots.collapse_title(dict(fine[0].params,
-                                                           quality=fine[0].quality,
-                                                           n_points=fine[0].n))
+    def title(f, **kw):
+        return plots.collapse_title(dict(f.params, quality=f.quality, **kw))
+    assert title(wide[0], boot_quality=wide[0].extra["boot_quality"]).endswith(
+        "S below what the errors allow")
+    assert "errors allow" not in title(wide[0])           # an old summary.h5: no verdict
+    assert title(bad[0], boot_quality=bad[0].extra["boot_quality"]).endswith(
+        "S beyond what the errors allow")
+    assert "errors allow" not in title(fine[0], boot_quality=fine[0].extra["boot_quality"])
     for r in rows:
         if r["N"] == 1000 and r["stress"] == synthetic.FIELD_STRESS:
             r.update(f_rig_err=r["f_rig_err"] / 25, chi_rig_err=r["chi_rig_err"] / 25)
