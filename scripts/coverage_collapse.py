@@ -61,7 +61,7 @@ def main():
                                 redraw_about=a.redraw_about)
         est.append([f.params[k] for k in names])
         err.append([f.errors[k] for k in names])
-        quality.append((f.quality, f.n, f.extra["boot_quality"]))
+        quality.append((f.quality, f.n, f.extra.get("boot_quality")))
     est, err = np.array(est), np.array(err)
     n = a.seeds
     print(f"{vars(a)}  {time.time() - t0:.0f} s")
@@ -92,7 +92,8 @@ def main():
         with open(a.json, "w") as fh:
             json.dump(dict(args=vars(a), names=names, truth=truth.tolist(),
                            est=est.tolist(), err=err.tolist(),
-                           quality=[[v, c, list(map(float, b))] for v, c, b in quality]), fh)
+                           quality=[[v, c, [] if b is None else list(map(float, b))]
+                                    for v, c, b in quality]), fh)
 
 
 if __name__ == "__main__":

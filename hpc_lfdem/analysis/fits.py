@@ -759,8 +759,10 @@ def collapse(make_groups, p0, steps, names, data=None, n_boot: int = 0, resample
             quals.append(f_rep(boots[-1]))
         boots = np.array(boots)
         # S of each replica at its own optimum: the spread S has when the data are the
-        # fitted collapse plus their stated noise (collapses, overfits)
-        fit.extra["boot_quality"] = np.array(quals)
+        # fitted collapse plus their stated noise (collapses, overfits); replicas redrawn
+        # about the data carry the noise twice and are no such reference
+        if redraw_about == "master":
+            fit.extra["boot_quality"] = np.array(quals)
         fit.extra["boot_base"] = redraw_about
         fit.extra["curvature"] = dict(fit.errors)
         for j, nm in enumerate(names):

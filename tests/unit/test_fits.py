@@ -541,3 +541,6 @@ def test_collapse_verdict_on_synthetic_field_data():
         assert (fits.collapses(f.quality, f.extra["boot_quality"]) is False) == high, \
             (scale, f.quality, f.extra["boot_quality"])
         assert fits.overfits(f.quality, f.extra["boot_quality"]) == low, (scale, f.quality)
+    # replicas redrawn about the data carry its noise twice: no reference for S
+    f = fits.field_collapse(data, FIELD_P0, n_boot=8, redraw_about="data")
+    assert "boot_quality" not in f.extra and fits.collapses(f.quality, None) is None
