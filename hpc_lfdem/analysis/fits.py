@@ -591,10 +591,12 @@ def collapses(quality: float, boot_quality) -> bool | None:
     """Whether a collapse's S is within what its errors allow: S ≤ mean + 3 sd of the S of
     its bootstrap replicas (fit.extra['boot_quality']: data redrawn within their errors and
     m–χ correlation about the fitted collapse, each collapsed again), a parametric-bootstrap
-    test of the fit. The null S is not 1 ± √(2/n): the fit lowers it (0.92–0.95 on the
-    synthetic field data, 146 points), and the shared neighbours of the master curve and
-    the m–χ correlation widen it (1.36 and 1.46 times √(2/n) at ρ = 0 and 0.9, a
-    reviewer's 100 fitted data sets); the replicas carry all three. None with fewer than
+    test of the fit. The null S is not 1 ± √(2/n): the fit lowers it, and the shared
+    neighbours of the master curve and the m–χ correlation widen it; the replicas carry all
+    three. On 200 synthetic field data sets (146 points, scripts/coverage_collapse.py
+    --seeds 200 --boot 16 [--corr 0.9]) S had median 0.946 and sd 0.138 uncorrelated and
+    0.177 at ρ = 0.9 (√(2/n) = 0.117), and its replicas mean 0.971 and sd 0.139 and 0.181:
+    flagged 0 of 200 uncorrelated, 1 high and 1 low at ρ = 0.9. None with fewer than
     MIN_NULL_REPLICAS replicas (no verdict). Above it the data do not collapse within their
     errors (a misfit such as corrections to scaling, errors too small, or points too sparse
     for the interpolated master curve on precise data). On the 2D Ising model in a field S
