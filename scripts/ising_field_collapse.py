@@ -12,7 +12,7 @@ import argparse
 import math
 import time
 
-from hpc_lfdem.analysis import ising
+from hpc_lfdem.analysis import fits, ising
 
 
 def main():
@@ -32,7 +32,11 @@ def main():
     print(f"# L = {a.L}, H = {fields}, {a.sweeps} sweeps per temperature, seed {a.seed}, "
           f"t from −{a.below} to +{a.above} × H^(8/15); Monte Carlo {time.time() - t0:.0f} s")
     f, truth = ising.field_collapse(data, fields, n_boot=a.boot)
-    print(f"# S = {f.quality:.3g} on {f.n} points")
+    null = fits._null(f.extra.get("boot_quality"))
+    print(f"# S = {f.quality:.3g} on {f.n} points" + (
+        f"; its replicas' S {null[0]:.3g} ± {null[1]:.2g}, so 1 ± {3 * null[1]:.2g} allowed: "
+        + ("collapses" if fits.collapses(f.quality, f.extra["boot_quality"]) else
+           "beyond what the errors allow") if null else ""))
     print(f"{'param':>8} {'estimate':>10} {'error':>8} {'68% interval':>22} {'truth':>9} "
           f"{'pull':>6}")
     for k, v in truth.items():

@@ -588,36 +588,37 @@ def _null(boot_quality):
 
 
 def collapses(quality: float, boot_quality) -> bool | None:
-    """Whether a collapse's S is within what its errors allow: S ≤ mean + 3 sd of the S of
-    its bootstrap replicas (fit.extra['boot_quality']: data redrawn within their errors and
-    m–χ correlation about the fitted collapse, each collapsed again), a parametric-bootstrap
-    test of the fit. The null S is not 1 ± √(2/n): the fit lowers it, and the shared
-    neighbours of the master curve and the m–χ correlation widen it; the replicas carry all
-    three. On 200 synthetic field data sets (146 points, scripts/coverage_collapse.py
-    --seeds 200 --boot 16 [--corr 0.9]) S had median 0.946 and sd 0.138 uncorrelated and
-    0.177 at ρ = 0.9 (√(2/n) = 0.117), and its replicas mean 0.971 and sd 0.139 and 0.181:
-    flagged 0 of 200 uncorrelated, 1 high and 1 low at ρ = 0.9. None with fewer than
-    MIN_NULL_REPLICAS replicas (no verdict). Above it the data do not collapse within their
-    errors (a misfit such as corrections to scaling, errors too small, or points too sparse
-    for the interpolated master curve on precise data). On the 2D Ising model in a field S
-    was 2.1–16 on 50 points while β was 2.7–116 errors off (docs/results.md). overfits() is
-    the other side."""
+    """Whether a collapse's S is within what its errors allow: S ≤ 1 + 3 s, s the standard
+    deviation of the S of its bootstrap replicas (fit.extra['boot_quality']: the data
+    redrawn within their errors and m–χ correlation, each collapsed again). The spread of S
+    is not √(2/n): the shared neighbours of the master curve and the m–χ correlation widen
+    it, and the replicas carry both. On 200 synthetic field data sets (146 points,
+    scripts/coverage_collapse.py --seeds 200 --boot 16 [--corr 0.9]) S had median 0.946
+    and sd 0.138 uncorrelated and 0.177 at ρ = 0.9 (√(2/n) = 0.117), the replicas' S an sd
+    of 0.139 and 0.181. The centre is 1, not the replicas' mean: they are redrawn about
+    master_values, which pools each point with the master curve and so keeps part of any
+    misfit (on the 2D Ising data at L = 64, S = 3.18 and its replicas 2.77 ± 0.30). None
+    with fewer than MIN_NULL_REPLICAS replicas (no verdict). Above it the data do not
+    collapse within their errors (a misfit such as corrections to scaling, errors too
+    small, or points too sparse for the interpolated master curve on precise data). On the
+    2D Ising model in a field S was 2.1–16 on 50 points while β was 2.7–116 errors off
+    (docs/results.md). overfits() is the other side."""
     null = _null(boot_quality)
     if null is None:
         return None
-    return bool(np.isfinite(quality) and quality <= null[0] + 3.0 * null[1])
+    return bool(np.isfinite(quality) and quality <= 1.0 + 3.0 * null[1])
 
 
 def overfits(quality: float, boot_quality) -> bool | None:
-    """Whether a collapse's S is too small for its errors: S < mean − 3 sd of its replicas'
-    S, the mirror of collapses(). The points scatter about the master curve less than their
-    errors say (errors overestimated, or points correlated with each other, as points
-    sharing configurations), so the collapse's bootstrap intervals, which resample within
-    those errors, are too wide. None without enough replicas."""
+    """Whether a collapse's S is too small for its errors: S < 1 − 3 s (s as in
+    collapses()). The points scatter about the master curve less than their errors say
+    (errors overestimated, or points correlated with each other, as points sharing
+    configurations), so the collapse's bootstrap intervals, which resample within those
+    errors, are too wide. None without enough replicas."""
     null = _null(boot_quality)
     if null is None:
         return None
-    return bool(np.isfinite(quality) and quality < null[0] - 3.0 * null[1])
+    return bool(np.isfinite(quality) and quality < 1.0 - 3.0 * null[1])
 
 
 def joint_quality(groups: dict, master: str = "line") -> tuple[float, int]:

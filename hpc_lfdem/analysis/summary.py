@@ -175,7 +175,7 @@ def _field_collapses(curves, phi_c) -> list:
                                       "left)" if lost else ""))
             bq = fc.extra.get("boot_quality")
             nl = F._null(bq)
-            null = f" (its replicas: {nl[0]:.3g} ± {nl[1]:.2g})" if nl else ""
+            null = f" (1 ± {3 * nl[1]:.2g}: 3 sd of its replicas' S)" if nl else ""
             if F.collapses(fc.quality, bq) is False:
                 notes.append(f"S = {fc.quality:.3g} on {fc.n} points exceeds what the errors "
                              f"allow{null} (a misfit such as corrections to scaling, errors "

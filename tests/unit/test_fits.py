@@ -517,9 +517,10 @@ def test_field_collapse_on_curves_without_rigidity_stays_physical():
 
 
 def test_collapse_verdict_against_its_replicas():
-    """S is judged against its bootstrap replicas' S (mean ± 3 sd); fewer than
-    MIN_NULL_REPLICAS replicas (or failed ones) give no verdict."""
-    null = 1.0 + 0.1 * np.linspace(-1.5, 1.5, 16)          # mean 1, sd 0.099
+    """S is judged against 1 ± 3 sd of its bootstrap replicas' S (not their mean, which
+    keeps part of a misfit); fewer than MIN_NULL_REPLICAS replicas (or failed ones) give no
+    verdict."""
+    null = 2.0 + 0.1 * np.linspace(-1.5, 1.5, 16)          # mean 2, sd 0.099
     sd = np.std(null, ddof=1)
     assert fits.collapses(1.0, null) and fits.collapses(1.0 + 2.9 * sd, null)
     assert fits.collapses(1.0 + 3.1 * sd, null) is False and fits.collapses(np.inf, null) is False
