@@ -595,7 +595,8 @@ def collapses(quality: float, boot_quality) -> bool | None:
     it, and the replicas carry both. On 200 synthetic field data sets (146 points,
     scripts/coverage_collapse.py --seeds 200 --boot 16 [--corr 0.9]) S had median 0.946
     and sd 0.138 uncorrelated and 0.177 at ρ = 0.9 (√(2/n) = 0.117), the replicas' S an sd
-    of 0.139 and 0.181. The centre is 1, not the replicas' mean: they are redrawn about
+    of 0.139 and 0.181; this rule flagged none of the 200 uncorrelated sets and 1 high and
+    1 low at ρ = 0.9 (√(2/n) alone: 2 % high and 3.5 % low there). The centre is 1, not the replicas' mean: they are redrawn about
     master_values, which pools each point with the master curve and so keeps part of any
     misfit (on the 2D Ising data at L = 64, S = 3.18 and its replicas 2.77 ± 0.30). None
     with fewer than MIN_NULL_REPLICAS replicas (no verdict). Above it the data do not
@@ -761,9 +762,9 @@ def collapse(make_groups, p0, steps, names, data=None, n_boot: int = 0, resample
             boots.append(_minimise(f_rep, best, steps))
             quals.append(f_rep(boots[-1]))
         boots = np.array(boots)
-        # S of each replica at its own optimum: the spread S has when the data are the
-        # fitted collapse plus their stated noise (collapses, overfits); replicas redrawn
-        # about the data carry the noise twice and are no such reference
+        # S of each replica at its own optimum, for the spread S has from the data's noise
+        # (collapses, overfits); replicas redrawn about the data carry the noise twice and
+        # are no such reference
         if redraw_about == "master":
             fit.extra["boot_quality"] = np.array(quals)
         fit.extra["boot_base"] = redraw_about
