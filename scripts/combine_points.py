@@ -15,6 +15,7 @@ import numpy as np
 
 from hpc_lfdem.analysis import summary
 from hpc_lfdem.figures import plots
+from hpc_lfdem.figures.study_figures import group_values
 from hpc_lfdem.study import POINT_COLUMNS, read_points_csv
 
 
@@ -39,12 +40,12 @@ def main(argv=None) -> int:
                       [c for c in POINT_COLUMNS if any(c in r for r in rows)])
     summary.write_csv(os.path.join(a.out, "fits.csv"), summary.fit_rows(fits),
                       summary.FIT_COLUMNS)
-    phi_c = {}
+    peaks = {}                      # (N, σ, μ) -> the chi_peak fit of that curve
     for f in fits:
-        if f.name == "chi_peak" and f.params:
-            g = dict(p.split("=") for p in f.extra["group"].split())
-            phi_c[(float(g["N"]), float(g["sigma"]), float(g["mu"]))] = (
-                f.params["phi_c"], f.errors["phi_c"])
+        if f.name == "chi_peak":
+            g = group_values(f.extra["group"])
+            peaks[(g["N"], g["sigma"], g["mu"])] = f
+    phi_c = {k: (f.params["phi_c"], f.errors["phi_c"]) for k, f in peaks.items() if f.params}
     curves = plots._curves(rows)
     for sm in sorted({k[1:] for k in curves}):
         sizes = sorted(k[0] for k in curves if k[1:] == sm)
@@ -66,8 +67,7 @@ def main(argv=None) -> int:
             print(f"{phi:7.4f} " + " ".join(cells))
         for n in sizes:
             pc = phi_c.get((n, *sm))
-            note = next((f.extra.get("note", "") for f in fits if f.name == "chi_peak"
-                         and f.extra["group"] == f"N={n:g} sigma={sm[0]:g} mu={sm[1]:g}"), "")
+            note = peaks[(n, *sm)].extra.get("note", "") if (n, *sm) in peaks else ""
             print(f"  N = {n:g}: " + (f"φ_c = {pc[0]:.4f} ± {pc[1]:.4f}" if pc
                                       else f"no φ_c ({note})"))
         if len(sizes) >= 2:

@@ -25,7 +25,8 @@ def _read(workdir):
     return points, fits, pn
 
 
-def _group(text):
+def group_values(text):
+    """A fit's group ("N=1000 sigma=100 mu=1") as {name: value}."""
     out = {}
     for part in str(text).split():
         if "=" in part:
@@ -39,7 +40,7 @@ def _laws(fits) -> dict:
     them: beta=(A, β), gamma=(A, γ), free=(A, β, φ_c)."""
     out = {}
     for f in fits:
-        g = _group(f["group"])
+        g = group_values(f["group"])
         key = (g.get("N"), g.get("sigma"), g.get("mu"))
         if f["name"] == "beta" and "beta" in f:
             out.setdefault(key, {})["beta"] = (f["A"], f["beta"])
@@ -58,13 +59,13 @@ def make_all(workdir: str) -> list[str]:
     wc = []
     for f in fits:
         if f["name"] == "wyart_cates" and "phi_J_mu" in f:
-            wc.append(dict(f, **_group(f["group"])))
+            wc.append(dict(f, **group_values(f["group"])))
     paths += plots.flow_curves(points, out, wc)
     paths += plots.flow_state(points, out, wc)
     phi_c = {}
     for f in fits:
         if f["name"] == "chi_peak" and "phi_c" in f:
-            g = _group(f["group"])
+            g = group_values(f["group"])
             phi_c[(g["N"], g["sigma"], g["mu"])] = (f["phi_c"], f["phi_c_err"])
     paths += plots.rigidity_vs_phi(points, {k: v[0] for k, v in phi_c.items()}, out,
                                    _laws(fits))
@@ -76,13 +77,13 @@ def make_all(workdir: str) -> list[str]:
         tau = None
         for f in fits:
             if f["name"] == "tau" and "tau" in f:
-                g = _group(f["group"])
+                g = group_values(f["group"])
                 if (g.get("N"), g.get("sigma"), g.get("mu")) == key:
                     tau = f["tau"]
         paths += plots.cluster_sizes(sel, tau, out)
     for f in fits:
         if f["name"] == "field_collapse" and "phi_c" in f:
-            g = _group(f["group"])
+            g = group_values(f["group"])
             mus = list(np.atleast_1d(f["mu"]))
             cs = [(mu, curves[(g["N"], g["sigma"], mu)]) for mu in mus
                   if (g["N"], g["sigma"], mu) in curves]
@@ -95,7 +96,7 @@ def make_all(workdir: str) -> list[str]:
         by_sm.setdefault((s, mu), []).append(n)
     exts = {(g["sigma"], g["mu"]): f for f in fits
             if f["name"] == "phi_c_extrapolation" and "phi_c_inf" in f
-            for g in [_group(f["group"])]}
+            for g in [group_values(f["group"])]}
     by_sm = {k: v for k, v in by_sm.items() if len(v) >= 2}
     if by_sm:
         sm = max(by_sm, key=lambda k: (k in exts, sum((n, *k) in phi_c for n in by_sm[k]),

@@ -53,17 +53,16 @@ def test_cluster_monte_carlo_matches_exact_enumeration(temperature, field, per_s
             8 * L * L * v.error
 
 
-@pytest.mark.parametrize("temperature,field,per_sweep,n", [
-    (2.3, 0.0, False, 400_000), (2.0, 0.02, False, 1_500_000), (2.3, 0.05, False, 1_500_000)])
-def test_the_lattice_is_a_torus(temperature, field, per_sweep, n):
+@pytest.mark.parametrize("temperature,field,n", [
+    (2.3, 0.0, 400_000), (2.0, 0.02, 1_500_000), (2.3, 0.05, 1_500_000)])
+def test_the_lattice_is_a_torus(temperature, field, n):
     """The 3 × 3 torus against the helical wrap (rows joined end to start), by exact
     enumeration: N var m differs by 5.8 % at (T, H) = (2.3, 0) and by 0.5 % and 0.8 % at
     (2.0, 0.02) and (2.3, 0.05), ⟨m⟩ by 0.5–0.8 %. The simulation (Wolff without a field,
     Swendsen–Wang in one) matches the torus within 4 errors and is more than 7 away from
     the helix (seen: 9–15). The 4 × 4 test above sees a helical wrap only at one of its
     seven (T, H), by 4.3 errors."""
-    s = ising.magnetisation_series(3, temperature, n, seed=11, field=field,
-                                   per_sweep=per_sweep)
+    s = ising.magnetisation_series(3, temperature, n, seed=11, field=field)
     e, v = statistics.mean_error(s), statistics.variance_error(s)
     pulls = {}
     for helical in (False, True):
